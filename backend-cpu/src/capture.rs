@@ -1,0 +1,1 @@
+//! Depth capture and peeling on the CPU (issue 3): placeholder.

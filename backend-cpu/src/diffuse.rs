@@ -1,0 +1,1 @@
+//! Diffuse particles on the CPU (issue 4): placeholder.

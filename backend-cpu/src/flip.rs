@@ -1,0 +1,1 @@
+//! FLIP solver on the CPU (issue 3): placeholder.

@@ -1,0 +1,97 @@
+//! Guided filter (twin of `core::guided` and `shaders/guided.wgsl`): masked first-stage
+//! box sums of (1, p, p²) in float64, the per-pixel coefficients of eq. 6–7, then box sums
+//! of (a, b) and eq. 8. Generic over the pixel type: `f32` for the pipeline, `f64` for
+//! float64 images given to `spindrift filter`; the sums are float64 either way.
+
+use crate::boxsum::box_sum;
+use crate::{CpuBackend, CpuError};
+use rayon::prelude::*;
+use spindrift_core::error::check_len;
+use spindrift_core::guided::{clipped_count, coefficients, output};
+use spindrift_core::image::EMPTY_THRESHOLD;
+use spindrift_core::{CoreError, Dims, Real, EMPTY};
+
+/// Fluid test for any precision: below the EMPTY threshold, and not NaN.
+#[inline]
+fn fluid<T: Real>(v: T) -> bool {
+    v.to_f64() < EMPTY_THRESHOLD as f64
+}
+
+/// The filter on a host slice (what `ImageStages::guided_filter` runs).
+pub fn guided_filter<T: Real>(
+    dims: Dims,
+    input: &[T],
+    radius: u32,
+    eps: f32,
+    out: &mut [T],
+) -> Result<(), CpuError> {
+    let n = dims.len();
+    check_len("guided_filter input", n, input.len())?;
+    check_len("guided_filter output", n, out.len())?;
+    if !(eps.is_finite() && eps >= 0.0) {
+        return Err(CoreError::InvalidParameter {
+            name: "eps",
+            value: eps as f64,
+        }
+        .into());
+    }
+    if n == 0 {
+        return Ok(());
+    }
+    let (w, h, r) = (dims.width as usize, dims.height as usize, radius as usize);
+    let src: Vec<[f64; 3]> = input
+        .par_iter()
+        .map(|&p| {
+            if fluid(p) {
+                let p = p.to_f64();
+                [1.0, p, p * p]
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect();
+    let mut tmp = vec![[0.0f64; 3]; n];
+    let mut sums = vec![[0.0f64; 3]; n];
+    box_sum(w, h, r, &src, &mut tmp, &mut sums);
+    let eps = eps as f64;
+    let ab: Vec<[f64; 2]> = sums
+        .par_iter()
+        .map(|s| {
+            // The count is a sum of ones: exact; round anyway against drift.
+            let (a, b) = coefficients(s[0].round(), s[1], s[2], eps);
+            [a, b]
+        })
+        .collect();
+    drop(src);
+    let mut tmp2 = vec![[0.0f64; 2]; n];
+    let mut sab = vec![[0.0f64; 2]; n];
+    box_sum(w, h, r, &ab, &mut tmp2, &mut sab);
+    out.par_chunks_mut(w).enumerate().for_each(|(z, row)| {
+        let cz = clipped_count(z, r, h);
+        for (x, o) in row.iter_mut().enumerate() {
+            let i = z * w + x;
+            let p = input[i];
+            *o = if fluid(p) {
+                let count = (clipped_count(x, r, w) * cz) as f64;
+                T::from_f64(output(count, sab[i][0], sab[i][1], p.to_f64()))
+            } else {
+                T::from_f64(EMPTY as f64)
+            };
+        }
+    });
+    Ok(())
+}
+
+impl CpuBackend {
+    /// The guided filter on host slices (also reachable through `ImageStages`).
+    pub fn guided_filter_slice(
+        &self,
+        dims: Dims,
+        input: &[f32],
+        radius: u32,
+        eps: f32,
+        out: &mut [f32],
+    ) -> Result<(), CpuError> {
+        guided_filter(dims, input, radius, eps, out)
+    }
+}

@@ -1,0 +1,1 @@
+//! Depth capture and peeling math (issue 3): placeholder, filled by the simulation work.

@@ -1,0 +1,1 @@
+//! FLIP math shared by backends (issue 3): placeholder, filled by the simulation work.

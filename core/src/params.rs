@@ -1,0 +1,368 @@
+//! Analysis parameters by the paper's names, and the fixed scene scales that make features
+//! dimensionless.
+
+use crate::error::CoreError;
+
+/// The named solver schedules of the time–space regression (SPEC §2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverKind {
+    /// The literal schedule of Algorithm 1: θ by gradient descent (eq. 11, α1), then y by the
+    /// explicit step (eq. 12, α2), features x1..x3 only, uniform weights. Kept to show its
+    /// collapse to a blank map; not for production.
+    Paper,
+    /// The exact y minimiser first, then θ by gradient descent with soft-class-balanced
+    /// weights and an intercept feature.
+    Balanced,
+    /// Like [`SolverKind::Balanced`] with a damped Newton step for θ (4×4 Hessian).
+    /// The default: unconditionally stable and converges in a few iterations.
+    Newton,
+}
+
+impl SolverKind {
+    /// Parses the names accepted by `--set solver=…`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "paper" => Some(Self::Paper),
+            "balanced" => Some(Self::Balanced),
+            "newton" => Some(Self::Newton),
+            _ => None,
+        }
+    }
+    /// The name `parse` accepts.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Balanced => "balanced",
+            Self::Newton => "newton",
+        }
+    }
+    /// All schedules, for reports.
+    pub const ALL: [SolverKind; 3] = [Self::Paper, Self::Balanced, Self::Newton];
+}
+
+/// How y is updated for fixed θ.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum YStep {
+    /// Eq. 12 iterated with step α2; stable only while 2·α2·μ < 2.
+    Explicit,
+    /// The exact minimiser `clamp(y' + θ·x / (2μ))` of the quadratic-in-y part.
+    Exact,
+}
+
+/// How θ is updated for fixed y.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ThetaStep {
+    /// Eq. 11 with step α1.
+    Gradient,
+    /// Newton with the 4×4 Hessian and Armijo backtracking on E_s.
+    Newton,
+}
+
+/// The full solver configuration behind a [`SolverKind`]; every field can be overridden.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverConfig {
+    /// y update.
+    pub y_step: YStep,
+    /// θ update.
+    pub theta_step: ThetaStep,
+    /// Soft-class-balanced weights `w_i = (m/2)(y_i/Σy + (1−y_i)/Σ(1−y))`.
+    pub balanced: bool,
+    /// Adds the intercept feature x4 = −1 (θ4 starts at 1 like the others).
+    pub intercept: bool,
+    /// Runs the y update before the θ update in each outer iteration.
+    pub y_first: bool,
+    /// Outer (θ, y) alternations per frame.
+    pub max_outer: u32,
+    /// θ iterations per outer iteration.
+    pub max_theta_iters: u32,
+    /// Explicit y iterations per outer iteration.
+    pub max_y_iters: u32,
+    /// θ converged when the max-norm of ∇_θ E_s is below this.
+    pub tol_grad: f32,
+    /// y converged when no pixel's y moves by more than this.
+    pub tol_y: f32,
+    /// θ is left unchanged while either soft class holds less than this fraction of pixels.
+    pub min_class_fraction: f32,
+}
+
+impl SolverConfig {
+    /// The configuration of a named schedule.
+    pub fn of(kind: SolverKind) -> Self {
+        match kind {
+            SolverKind::Paper => Self {
+                y_step: YStep::Explicit,
+                theta_step: ThetaStep::Gradient,
+                balanced: false,
+                intercept: false,
+                y_first: false,
+                max_outer: 4,
+                max_theta_iters: 200,
+                max_y_iters: 200,
+                tol_grad: 1e-5,
+                tol_y: 1e-5,
+                min_class_fraction: 0.0,
+            },
+            SolverKind::Balanced => Self {
+                y_step: YStep::Exact,
+                theta_step: ThetaStep::Gradient,
+                balanced: true,
+                intercept: true,
+                y_first: true,
+                max_outer: 1,
+                max_theta_iters: 50,
+                max_y_iters: 1,
+                tol_grad: 1e-5,
+                tol_y: 1e-5,
+                min_class_fraction: 1e-3,
+            },
+            SolverKind::Newton => Self {
+                theta_step: ThetaStep::Newton,
+                max_theta_iters: 8,
+                ..Self::of(SolverKind::Balanced)
+            },
+        }
+    }
+}
+
+/// Parameters of the analysis, by the paper's names. Defaults are the paper's values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnalysisParams {
+    /// Guided-filter regulariser ε, in units of normalised depth squared (depth divided by
+    /// the scene's depth scale, so depth ∈ [0, 1] from camera plane to floor).
+    pub eps: f32,
+    /// Guided-filter radii; the windows are (2r+1)² = 5², 11², 15².
+    pub radii: [u32; 3],
+    /// Ridge coefficient r of eq. 9.
+    pub r: f32,
+    /// Temporal weight μ of eq. 10.
+    pub mu: f32,
+    /// θ step α1 of eq. 11.
+    pub alpha1: f32,
+    /// y step α2 of eq. 12.
+    pub alpha2: f32,
+    /// Weight of the surface term, ω1.
+    pub omega1: f32,
+    /// Weight of the level term, ω2.
+    pub omega2: f32,
+    /// Which schedule; `solver` overrides its fields.
+    pub solver_kind: SolverKind,
+    /// The schedule's details.
+    pub solver: SolverConfig,
+}
+
+impl Default for AnalysisParams {
+    fn default() -> Self {
+        Self::with_solver(SolverKind::Newton)
+    }
+}
+
+impl AnalysisParams {
+    /// Paper defaults with the given schedule.
+    pub fn with_solver(kind: SolverKind) -> Self {
+        Self {
+            eps: 0.01,
+            radii: [2, 5, 7],
+            r: 0.01,
+            mu: 5.0,
+            alpha1: 0.1,
+            alpha2: 0.01,
+            omega1: 0.7,
+            omega2: 0.3,
+            solver_kind: kind,
+            solver: SolverConfig::of(kind),
+        }
+    }
+
+    /// Rejects values outside the documented ranges. ε may be as small as one likes (even
+    /// 0: constant windows then give the input back), but not negative or non-finite.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let nonneg = |name: &'static str, v: f32| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter {
+                    name,
+                    value: v as f64,
+                })
+            }
+        };
+        nonneg("eps", self.eps)?;
+        nonneg("r", self.r)?;
+        nonneg("alpha1", self.alpha1)?;
+        nonneg("alpha2", self.alpha2)?;
+        nonneg("omega1", self.omega1)?;
+        nonneg("omega2", self.omega2)?;
+        if !(self.mu.is_finite() && self.mu > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "mu",
+                value: self.mu as f64,
+            });
+        }
+        for &r in &self.radii {
+            if r == 0 || r > 1024 {
+                return Err(CoreError::InvalidParameter {
+                    name: "radius",
+                    value: r as f64,
+                });
+            }
+        }
+        let s = &self.solver;
+        nonneg("tol_grad", s.tol_grad)?;
+        nonneg("tol_y", s.tol_y)?;
+        nonneg("min_class_fraction", s.min_class_fraction)?;
+        Ok(())
+    }
+}
+
+/// Fixed scene scales that make features dimensionless (never per-frame statistics).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SceneScales {
+    /// Particle diameter d_p, world units.
+    pub particle_diameter: f32,
+    /// Pixel side, world units.
+    pub pixel_size: f32,
+    /// World length of one unit of normalised depth (the camera-to-floor distance).
+    pub depth_scale: f32,
+    /// Reference speed for the velocity features, world units per second; `√(g·d_p)` by
+    /// default.
+    pub v_ref: f32,
+    /// Peeling threshold λ, world units (level feature x1 is the gap beyond it).
+    pub lambda: f32,
+}
+
+impl SceneScales {
+    /// Scales with `v_ref = √(g·d_p)` for g = 9.81 and λ = 3·d_p.
+    pub fn new(particle_diameter: f32, pixel_size: f32, depth_scale: f32) -> Self {
+        Self {
+            particle_diameter,
+            pixel_size,
+            depth_scale,
+            v_ref: libm::sqrtf(9.81 * particle_diameter),
+            lambda: 3.0 * particle_diameter,
+        }
+    }
+
+    /// All scales must be finite and positive.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        for (name, v) in [
+            ("particle_diameter", self.particle_diameter),
+            ("pixel_size", self.pixel_size),
+            ("depth_scale", self.depth_scale),
+            ("v_ref", self.v_ref),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(CoreError::InvalidParameter {
+                    name,
+                    value: v as f64,
+                });
+            }
+        }
+        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "lambda",
+                value: self.lambda as f64,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Why `AnalysisParams::set` rejected a key or value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SetError {
+    /// No parameter of that name.
+    UnknownKey,
+    /// The value does not parse or is out of range.
+    BadValue,
+}
+
+fn parse_bool(v: &str) -> Result<bool, SetError> {
+    match v {
+        "true" | "1" | "yes" | "on" => Ok(true),
+        "false" | "0" | "no" | "off" => Ok(false),
+        _ => Err(SetError::BadValue),
+    }
+}
+
+impl AnalysisParams {
+    /// Names accepted by [`AnalysisParams::set`].
+    pub const KEYS: &'static [&'static str] = &[
+        "eps",
+        "r",
+        "mu",
+        "alpha1",
+        "alpha2",
+        "omega1",
+        "omega2",
+        "solver",
+        "y_step",
+        "theta_step",
+        "balanced",
+        "intercept",
+        "y_first",
+        "max_outer",
+        "max_theta_iters",
+        "max_y_iters",
+        "tol_grad",
+        "tol_y",
+        "min_class_fraction",
+        "radius1",
+        "radius2",
+        "radius3",
+    ];
+
+    /// Overrides one parameter by the paper's name (`eps`, `r`, `mu`, `alpha1`, `alpha2`,
+    /// `omega1`, `omega2`), the schedule (`solver` = `paper` | `balanced` | `newton`, which
+    /// resets the schedule's details), or a detail of the schedule (see [`Self::KEYS`]).
+    /// The result is validated.
+    pub fn set(&mut self, key: &str, value: &str) -> Result<(), SetError> {
+        let value = value.trim().trim_matches('"');
+        let f = || value.parse::<f32>().map_err(|_| SetError::BadValue);
+        let u = || value.parse::<u32>().map_err(|_| SetError::BadValue);
+        let mut next = *self;
+        match key {
+            "eps" => next.eps = f()?,
+            "r" => next.r = f()?,
+            "mu" => next.mu = f()?,
+            "alpha1" => next.alpha1 = f()?,
+            "alpha2" => next.alpha2 = f()?,
+            "omega1" => next.omega1 = f()?,
+            "omega2" => next.omega2 = f()?,
+            "solver" => {
+                let k = SolverKind::parse(value).ok_or(SetError::BadValue)?;
+                next.solver_kind = k;
+                next.solver = SolverConfig::of(k);
+            }
+            "y_step" => {
+                next.solver.y_step = match value {
+                    "exact" => YStep::Exact,
+                    "explicit" => YStep::Explicit,
+                    _ => return Err(SetError::BadValue),
+                }
+            }
+            "theta_step" => {
+                next.solver.theta_step = match value {
+                    "gradient" => ThetaStep::Gradient,
+                    "newton" => ThetaStep::Newton,
+                    _ => return Err(SetError::BadValue),
+                }
+            }
+            "balanced" => next.solver.balanced = parse_bool(value)?,
+            "intercept" => next.solver.intercept = parse_bool(value)?,
+            "y_first" => next.solver.y_first = parse_bool(value)?,
+            "max_outer" => next.solver.max_outer = u()?,
+            "max_theta_iters" => next.solver.max_theta_iters = u()?,
+            "max_y_iters" => next.solver.max_y_iters = u()?,
+            "tol_grad" => next.solver.tol_grad = f()?,
+            "tol_y" => next.solver.tol_y = f()?,
+            "min_class_fraction" => next.solver.min_class_fraction = f()?,
+            "radius1" => next.radii[0] = u()?,
+            "radius2" => next.radii[1] = u()?,
+            "radius3" => next.radii[2] = u()?,
+            _ => return Err(SetError::UnknownKey),
+        }
+        next.validate().map_err(|_| SetError::BadValue)?;
+        *self = next;
+        Ok(())
+    }
+}

@@ -1,0 +1,202 @@
+//! `spindrift bench`: in-process timings. `bench filter` times the guided filter on a
+//! seeded depth-like image and prints `median_us=<number>` last.
+
+use crate::backend::BackendChoice;
+use anyhow::{bail, Result};
+use spindrift_core::rng::{uniform, Counter};
+use spindrift_core::Dims;
+use std::time::Instant;
+
+/// Arguments of `spindrift bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: Option<BenchWhat>,
+    /// Backend.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Cpu, global = true)]
+    pub backend: BackendChoice,
+}
+
+#[derive(clap::Subcommand)]
+pub enum BenchWhat {
+    /// Time the guided filter.
+    Filter {
+        #[arg(long, default_value_t = 288)]
+        width: u32,
+        #[arg(long, default_value_t = 144)]
+        height: u32,
+        #[arg(long, default_value_t = 5)]
+        radius: u32,
+        #[arg(long, default_value_t = 0.01)]
+        eps: f32,
+        #[arg(long, default_value_t = 50)]
+        repeat: u32,
+    },
+    /// Time one layer's analysis (filter at three scales, features, regression).
+    Analysis {
+        #[arg(long, default_value_t = 288)]
+        width: u32,
+        #[arg(long, default_value_t = 144)]
+        height: u32,
+        #[arg(long, default_value_t = 50)]
+        repeat: u32,
+        /// Solver schedule.
+        #[arg(long, default_value = "newton")]
+        solver: String,
+    },
+}
+
+/// A seeded depth-like image in [0, 1]: smooth waves, a step edge and fine ripples.
+pub fn depth_like(dims: Dims, seed: u32) -> Vec<f32> {
+    let (w, h) = (dims.width as usize, dims.height as usize);
+    let mut v = vec![0.0f32; w * h];
+    for z in 0..h {
+        for x in 0..w {
+            let (fx, fz) = (x as f32 / w.max(1) as f32, z as f32 / h.max(1) as f32);
+            let smooth = 0.5 + 0.15 * (6.0 * fx).sin() * (4.0 * fz).cos();
+            let step = if fx > 0.6 { -0.2 } else { 0.0 };
+            let noise = 0.01
+                * (uniform(Counter {
+                    seed,
+                    frame: 0,
+                    node: (z * w + x) as u32,
+                    index: 0,
+                }) - 0.5);
+            v[z * w + x] = (smooth + step + noise).clamp(0.0, 1.0);
+        }
+    }
+    v
+}
+
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+pub fn main(a: BenchArgs) -> Result<()> {
+    match a.what {
+        Some(BenchWhat::Filter { width, height, radius, eps, repeat }) => {
+            if width == 0 || height == 0 || radius == 0 || repeat == 0 {
+                bail!("--width, --height, --radius and --repeat must be at least 1");
+            }
+            let dims = Dims::new(width, height);
+            let img = depth_like(dims, 1);
+            let mut out = vec![0.0f32; dims.len()];
+            let mut times = Vec::with_capacity(repeat as usize);
+            match a.backend {
+                BackendChoice::Cpu => {
+                    spindrift_cpu::guided::guided_filter(dims, &img, radius, eps, &mut out)?;
+                    for _ in 0..repeat {
+                        let t = Instant::now();
+                        spindrift_cpu::guided::guided_filter(dims, &img, radius, eps, &mut out)?;
+                        times.push(t.elapsed().as_secs_f64() * 1e6);
+                    }
+                }
+                BackendChoice::Wgpu => {
+                    #[cfg(feature = "wgpu")]
+                    {
+                        use spindrift_core::traits::{Backend, ImageStages};
+                        let g = spindrift_wgpu::WgpuBackend::new()?;
+                        let mut input = g.alloc(dims.len())?;
+                        g.upload(&mut input, &img)?;
+                        let mut o = g.alloc(dims.len())?;
+                        g.guided_filter(dims, &input, radius, eps, &mut o)?;
+                        g.download(&o, &mut out)?;
+                        for _ in 0..repeat {
+                            let t = Instant::now();
+                            g.guided_filter(dims, &input, radius, eps, &mut o)?;
+                            g.download(&o, &mut out[..])?;
+                            times.push(t.elapsed().as_secs_f64() * 1e6);
+                        }
+                    }
+                    #[cfg(not(feature = "wgpu"))]
+                    return Err(crate::backend::wgpu_unavailable());
+                }
+            }
+            println!("guided filter {width}x{height} r={radius} eps={eps} backend={:?} repeat={repeat}", a.backend);
+            println!("median_us={:.1}", median(times));
+            Ok(())
+        }
+        Some(BenchWhat::Analysis { width, height, repeat, solver }) => {
+            bench_analysis(a.backend, width, height, repeat, &solver)
+        }
+        None => bail!("`spindrift bench` (the Table 1 report) needs the simulation; use `spindrift bench filter` or `spindrift bench analysis`"),
+    }
+}
+
+/// A synthetic frame sequence: depth-like waves that travel, and a velocity field.
+pub fn synthetic_frame(dims: Dims, k: u32) -> (Vec<f32>, Vec<f32>) {
+    let (w, h) = (dims.width as usize, dims.height as usize);
+    let mut d = depth_like(dims, k + 1);
+    let mut v = vec![0.0f32; 3 * w * h];
+    for z in 0..h {
+        for x in 0..w {
+            let i = z * w + x;
+            let phase = x as f32 * 0.2 - k as f32 * 0.3;
+            d[i] = d[i] * 0.5 + 0.01 * phase.sin();
+            v[3 * i] = phase.cos();
+            v[3 * i + 1] = 0.1 * (phase * 2.0).sin();
+        }
+    }
+    (d, v)
+}
+
+fn bench_analysis(
+    b: BackendChoice,
+    width: u32,
+    height: u32,
+    repeat: u32,
+    solver: &str,
+) -> Result<()> {
+    use spindrift_core::analysis::Analyzer;
+    use spindrift_core::{AnalysisParams, SceneScales, SolverKind};
+    if width == 0 || height == 0 || repeat == 0 {
+        bail!("--width, --height and --repeat must be at least 1");
+    }
+    let kind =
+        SolverKind::parse(solver).ok_or_else(|| anyhow::anyhow!("unknown solver `{solver}`"))?;
+    let dims = Dims::new(width, height);
+    let params = AnalysisParams::with_solver(kind);
+    let scales = SceneScales::new(0.0078, 0.0052, 1.0);
+    let frames: Vec<_> = (0..8).map(|k| synthetic_frame(dims, k)).collect();
+    match b {
+        BackendChoice::Cpu => {
+            let be = spindrift_cpu::CpuBackend::new();
+            let mut an = Analyzer::new(&be, dims, 1, params, scales)?;
+            let mut scratch = vec![0.0f32; 4 * dims.len()];
+            let mut times = Vec::new();
+            let mut iters = Vec::new();
+            for k in 0..(repeat + 4) {
+                let (d, v) = &frames[(k % 8) as usize];
+                an.set_layer(&be, 0, d, Some(v), &mut scratch)?;
+                let t = Instant::now();
+                let rep = an.analyze_layer(&be, 0)?;
+                let dt = t.elapsed().as_secs_f64() * 1e6;
+                an.end_frame(&be)?;
+                if k >= 4 {
+                    times.push(dt);
+                    iters.push(rep.reductions as f64);
+                }
+            }
+            println!("analysis {width}x{height} solver={solver} backend=cpu frames={repeat} median_reductions={}", median(iters));
+            println!("median_us={:.1}", median(times));
+            Ok(())
+        }
+        BackendChoice::Wgpu => {
+            #[cfg(feature = "wgpu")]
+            {
+                bail!("wgpu analysis bench: see the wgpu backend");
+            }
+            #[cfg(not(feature = "wgpu"))]
+            Err(crate::backend::wgpu_unavailable())
+        }
+    }
+}

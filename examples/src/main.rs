@@ -1,0 +1,58 @@
+//! `spindrift`: the command-line tool (SPEC §5). Every subcommand has `--help`; errors go
+//! to stderr as one line with a non-zero exit, and no output file is left half-written
+//! (outputs are written to a temporary name and renamed into place).
+
+use clap::{Parser, Subcommand};
+
+mod analyze;
+mod backend;
+mod bench;
+mod filter;
+mod io;
+mod run;
+mod scene;
+
+#[derive(Parser)]
+#[command(
+    name = "spindrift",
+    version,
+    about = "Find where a liquid breaks, splashes and traps air, and add spray, foam and bubbles there."
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Guided filter of a 2-D .npy image (guidance = input).
+    Filter(filter::FilterArgs),
+    /// Space and time–space analysis over a sequence of depth frames.
+    Analyze(analyze::AnalyzeArgs),
+    /// Simulate a scene (TOML file or preset).
+    Run(run::RunArgs),
+    /// Benchmarks (`spindrift bench filter …` for the guided filter).
+    Bench(bench::BenchArgs),
+    /// List the presets, or print one as TOML.
+    Presets(scene::PresetsArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Filter(a) => filter::main(a),
+        Cmd::Analyze(a) => analyze::main(a),
+        Cmd::Run(a) => run::main(a),
+        Cmd::Bench(a) => bench::main(a),
+        Cmd::Presets(a) => scene::presets_main(a),
+    };
+    if let Err(e) = r {
+        // One line: the error and its causes.
+        let mut msg = format!("error: {e}");
+        for c in e.chain().skip(1) {
+            msg.push_str(&format!(": {c}"));
+        }
+        eprintln!("{msg}");
+        std::process::exit(1);
+    }
+}
