@@ -47,6 +47,7 @@ pub mod image;
 pub mod level;
 pub mod math;
 pub mod params;
+pub mod particles;
 pub mod reduce;
 #[cfg(feature = "alloc")]
 pub mod reference;

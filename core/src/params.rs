@@ -109,7 +109,7 @@ impl SolverConfig {
                 intercept: true,
                 y_first: true,
                 max_outer: 1,
-                max_theta_iters: 50,
+                max_theta_iters: 400,
                 max_y_iters: 1,
                 tol_grad: 1e-5,
                 tol_y: 1e-5,
@@ -192,12 +192,8 @@ impl AnalysisParams {
         nonneg("alpha2", self.alpha2)?;
         nonneg("omega1", self.omega1)?;
         nonneg("omega2", self.omega2)?;
-        if !(self.mu.is_finite() && self.mu > 0.0) {
-            return Err(CoreError::InvalidParameter {
-                name: "mu",
-                value: self.mu as f64,
-            });
-        }
+        // μ = 0 is allowed: no temporal term (the exact y step is then a hard threshold).
+        nonneg("mu", self.mu)?;
         for &r in &self.radii {
             if r == 0 || r > 1024 {
                 return Err(CoreError::InvalidParameter {

@@ -231,7 +231,9 @@ pub fn fit_theta(
             ];
             let Ok(mt) = k.moments(&trial, true);
             let ot = objective(&mt, &trial, r, balanced, active);
-            if ot.cost <= o.cost || t < 1e-12 {
+            let at_floor = (ot.cost - o.cost).abs() <= 1e-12 * o.cost.abs()
+                && crate::regression::max_norm(&ot.grad) < crate::regression::max_norm(&o.grad);
+            if ot.cost <= o.cost || at_floor || t < 1e-12 {
                 theta = trial;
                 m = mt;
                 o = ot;

@@ -361,6 +361,8 @@ pub struct SolveReport {
     /// True when the last θ phase met `tol_grad` (or was skipped) and the last y phase
     /// met `tol_y`.
     pub converged: bool,
+    /// True when the last y phase met `tol_y` (always, for the exact step).
+    pub y_converged: bool,
     /// True when θ was held because a soft class was nearly empty.
     pub theta_held: bool,
     /// Max-norm of ∇_θ E_s at the end.
@@ -392,8 +394,9 @@ pub fn solve<K: RegressionKernels>(
     let mu = params.mu as f64;
     let active = [true, true, true, cfg.intercept];
     let y_step = match cfg.y_step {
+        // μ = 0: 1/(2μ) = ∞, and clamp01(y' + z·∞) is 1 for z > 0, else 0 (NaN → 0).
         YStep::Exact => YUpdate::Exact {
-            inv_two_mu: 0.5 / mu,
+            inv_two_mu: if mu > 0.0 { 0.5 / mu } else { f64::INFINITY },
         },
         YStep::Explicit => YUpdate::Explicit {
             alpha2: params.alpha2 as f64,
@@ -419,6 +422,7 @@ pub fn solve<K: RegressionKernels>(
             }
         }
         rep.converged = theta_ok && y_ok;
+        rep.y_converged = y_ok;
         let dtheta = max_norm(&[
             theta[0] - theta_before[0],
             theta[1] - theta_before[1],
@@ -458,6 +462,19 @@ fn y_phase<K: RegressionKernels>(
         }
     }
     Ok((last, false))
+}
+
+/// The θ phase alone, for fixed labels y (what the kernels hold): eq. 11 iterations or
+/// damped Newton until `‖∇E_s‖∞ ≤ tol_grad` or `max_theta_iters`. Returns whether it
+/// converged; `rep` counts the work.
+pub fn fit_theta<K: RegressionKernels>(
+    k: &mut K,
+    theta: &mut [f64; 4],
+    params: &AnalysisParams,
+    rep: &mut SolveReport,
+) -> Result<bool, K::Error> {
+    let active = [true, true, true, params.solver.intercept];
+    theta_phase(k, theta, params.r as f64, active, params, rep)
 }
 
 fn theta_phase<K: RegressionKernels>(
@@ -510,7 +527,13 @@ fn theta_phase<K: RegressionKernels>(
                 rep.reductions += 1;
                 let ot = objective(&mt, &trial, r, cfg.balanced, active);
                 // Armijo: sufficient decrease (a backtracked Newton step never diverges).
-                if ot.cost.is_finite() && ot.cost <= o.cost - 1e-4 * t * slope {
+                // Near the minimum the decrease drops below the rounding of E itself (a
+                // float32 sum: ~1e-7 relative);
+                // there a step that keeps E within rounding and shrinks ∇E is taken.
+                let armijo = ot.cost <= o.cost - 1e-4 * t * slope;
+                let at_floor = (ot.cost - o.cost).abs() <= 1e-6 * o.cost.abs().max(1e-300)
+                    && max_norm(&ot.grad) < max_norm(&o.grad);
+                if ot.cost.is_finite() && (armijo || at_floor) {
                     *theta = trial;
                     m = mt;
                     o = ot;

@@ -139,14 +139,7 @@ pub trait Regression: Backend {
         Self: Sized,
     {
         self.copy(y_prev, y)?;
-        let mut k = BoundKernels {
-            b: self,
-            dims,
-            features,
-            y_prev,
-            y,
-            intercept: params.solver.intercept,
-        };
+        let mut k = BoundKernels::new(self, dims, features, y_prev, y, params.solver.intercept);
         solve(&mut k, state, params)
     }
 }
@@ -155,14 +148,36 @@ pub trait Regression: Backend {
 pub trait AnalysisBackend: ImageStages + Regression {}
 impl<T: ImageStages + Regression> AnalysisBackend for T {}
 
-/// The regression kernels of a backend bound to one layer's buffers.
-struct BoundKernels<'a, B: Backend> {
+/// The regression kernels of a backend bound to one layer's buffers: what
+/// [`crate::regression::solve`] and [`crate::regression::fit_theta`] drive.
+pub struct BoundKernels<'a, B: Backend> {
     b: &'a B,
     dims: Dims,
     features: &'a B::Buffer,
     y_prev: &'a B::Buffer,
     y: &'a mut B::Buffer,
     intercept: bool,
+}
+
+impl<'a, B: Backend> BoundKernels<'a, B> {
+    /// Binds features, the previous frame's y and the iterate y.
+    pub fn new(
+        b: &'a B,
+        dims: Dims,
+        features: &'a B::Buffer,
+        y_prev: &'a B::Buffer,
+        y: &'a mut B::Buffer,
+        intercept: bool,
+    ) -> Self {
+        Self {
+            b,
+            dims,
+            features,
+            y_prev,
+            y,
+            intercept,
+        }
+    }
 }
 
 fn theta32(t: &[f64; 4]) -> Theta<f32> {

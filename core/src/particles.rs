@@ -1,0 +1,1 @@
+//! Particle kernel traits for diffuse materials (issue 4): placeholder.
