@@ -39,11 +39,19 @@ pub fn guided_filter<T: Real>(
         return Ok(());
     }
     let (w, h, r) = (dims.width as usize, dims.height as usize, radius as usize);
+    // Shift by the mean fluid value: a is shift-invariant, b and q shift with it, and the
+    // box sums of p² then cancel far less (σ² ≪ p̄² for depth images).
+    let (cnt, tot) = input
+        .par_iter()
+        .filter(|p| fluid(**p))
+        .map(|p| (1usize, p.to_f64()))
+        .reduce(|| (0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let shift = if cnt > 0 { tot / cnt as f64 } else { 0.0 };
     let src: Vec<[f64; 3]> = input
         .par_iter()
         .map(|&p| {
             if fluid(p) {
-                let p = p.to_f64();
+                let p = p.to_f64() - shift;
                 [1.0, p, p * p]
             } else {
                 [0.0; 3]
@@ -73,7 +81,7 @@ pub fn guided_filter<T: Real>(
             let p = input[i];
             *o = if fluid(p) {
                 let count = (clipped_count(x, r, w) * cz) as f64;
-                T::from_f64(output(count, sab[i][0], sab[i][1], p.to_f64()))
+                T::from_f64(output(count, sab[i][0], sab[i][1], p.to_f64() - shift) + shift)
             } else {
                 T::from_f64(EMPTY as f64)
             };

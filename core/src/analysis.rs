@@ -99,6 +99,17 @@ impl<B: AnalysisBackend> Analyzer<B> {
         })
     }
 
+    fn check_layer(&self, l: usize) -> Result<(), CoreError> {
+        if l < self.layers.len() {
+            Ok(())
+        } else {
+            Err(CoreError::InvalidParameter {
+                name: "layer",
+                value: l as f64,
+            })
+        }
+    }
+
     /// Image size.
     pub fn dims(&self) -> Dims {
         self.dims
@@ -128,15 +139,9 @@ impl<B: AnalysisBackend> Analyzer<B> {
         scratch: &mut [f32],
     ) -> Result<(), B::Error> {
         let n = self.dims.len();
+        self.check_layer(l)?;
         crate::error::check_len("depth", n, depth_world.len())?;
         crate::error::check_len("scratch", n * 4, scratch.len())?;
-        if l >= self.layers.len() {
-            return Err(CoreError::InvalidParameter {
-                name: "layer",
-                value: l as f64,
-            }
-            .into());
-        }
         let (norm, _) = scratch.split_at_mut(n);
         normalise_depth(depth_world, self.scales.depth_scale, norm);
         let layer = &mut self.layers[l];
@@ -172,6 +177,7 @@ impl<B: AnalysisBackend> Analyzer<B> {
         depth: &B::Buffer,
         velocity: Option<&B::Buffer>,
     ) -> Result<(), B::Error> {
+        self.check_layer(l)?;
         let layer = &mut self.layers[l];
         backend.copy(depth, &mut layer.depth)?;
         if let Some(v) = velocity {
@@ -183,6 +189,7 @@ impl<B: AnalysisBackend> Analyzer<B> {
 
     /// Space and time–space analysis of layer `l` (Algorithm 1 lines 3–12).
     pub fn analyze_layer(&mut self, backend: &B, l: usize) -> Result<SolveReport, B::Error> {
+        self.check_layer(l)?;
         let dims = self.dims;
         let p = self.params;
         let [q0, q1, q2] = &mut self.q;
@@ -282,7 +289,8 @@ impl<B: AnalysisBackend> Analyzer<B> {
     }
 
     /// The final criterion of layer `l` (after [`Self::analyze_layer`] and, for #D > 1,
-    /// [`Self::analyze_levels`]).
+    /// [`Self::analyze_levels`]). The accessors below panic for `l ≥ layers()`, like
+    /// slice indexing: the layer count is the caller's own constant.
     pub fn y(&self, l: usize) -> &B::Buffer {
         &self.layers[l].y
     }
