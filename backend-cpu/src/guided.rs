@@ -22,7 +22,7 @@ pub fn guided_filter<T: Real>(
     dims: Dims,
     input: &[T],
     radius: u32,
-    eps: f32,
+    eps: f64,
     out: &mut [T],
 ) -> Result<(), CpuError> {
     let n = dims.len();
@@ -31,7 +31,7 @@ pub fn guided_filter<T: Real>(
     if !(eps.is_finite() && eps >= 0.0) {
         return Err(CoreError::InvalidParameter {
             name: "eps",
-            value: eps as f64,
+            value: eps,
         }
         .into());
     }
@@ -61,7 +61,6 @@ pub fn guided_filter<T: Real>(
     let mut tmp = vec![[0.0f64; 3]; n];
     let mut sums = vec![[0.0f64; 3]; n];
     box_sum(w, h, r, &src, &mut tmp, &mut sums);
-    let eps = eps as f64;
     let ab: Vec<[f64; 2]> = sums
         .par_iter()
         .map(|s| {
@@ -100,6 +99,6 @@ impl CpuBackend {
         eps: f32,
         out: &mut [f32],
     ) -> Result<(), CpuError> {
-        guided_filter(dims, input, radius, eps, out)
+        guided_filter(dims, input, radius, eps as f64, out)
     }
 }

@@ -101,7 +101,7 @@ impl ImageStages for CpuBackend {
         eps: f32,
         out: &mut Vec<f32>,
     ) -> Result<(), CpuError> {
-        guided::guided_filter(dims, input, radius, eps, out)
+        guided::guided_filter(dims, input, radius, eps as f64, out)
     }
 
     fn surface_features(

@@ -41,7 +41,7 @@ fn image(kind: Kind, dims: Dims, seed: u32) -> Vec<f32> {
 
 fn max_err(dims: Dims, img: &[f32], r: u32, eps: f32) -> f64 {
     let mut out = vec![0.0f32; dims.len()];
-    guided_filter(dims, img, r, eps, &mut out).unwrap();
+    guided_filter(dims, img, r, eps as f64, &mut out).unwrap();
     let p64: Vec<f64> = img
         .iter()
         .map(|&v| if v < 1e38 { v as f64 } else { f64::NAN })
@@ -106,7 +106,7 @@ fn constant_image_comes_back_unchanged() {
             for eps in [0.01f32, 1e-30, 0.0] {
                 let img = vec![c; dims.len()];
                 let mut out = vec![0.0; dims.len()];
-                guided_filter(dims, &img, 5, eps, &mut out).unwrap();
+                guided_filter(dims, &img, 5, eps as f64, &mut out).unwrap();
                 for &q in &out {
                     assert!((q - c).abs() <= 1e-7, "{w}x{h} c={c} eps={eps}: {q}");
                 }
@@ -157,11 +157,33 @@ fn bad_arguments_are_typed_errors() {
         spindrift_core::Error::kind(&e),
         spindrift_core::ErrorKind::InvalidParameter
     );
-    let e = guided_filter(dims, &img, 2, f32::NAN, &mut out).unwrap_err();
+    let e = guided_filter(dims, &img, 2, f64::NAN, &mut out).unwrap_err();
     assert_eq!(
         spindrift_core::Error::kind(&e),
         spindrift_core::ErrorKind::InvalidParameter
     );
     // An empty image is fine.
     guided_filter::<f32>(Dims::new(0, 0), &[], 2, 0.01, &mut []).unwrap();
+}
+
+#[test]
+fn float64_images_match_reference_to_1e12() {
+    for (w, h) in [(53, 37), (15, 15)] {
+        let dims = Dims::new(w, h);
+        let img: Vec<f64> = image(Kind::DepthLike, dims, 3)
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        for (r, eps) in [(2u32, 0.001f32), (5, 0.01), (7, 1e-6)] {
+            let mut out = vec![0.0f64; dims.len()];
+            guided_filter(dims, &img, r, eps as f64, &mut out).unwrap();
+            let q = reference::guided_filter(dims, &img, r as usize, eps as f64);
+            let e = out
+                .iter()
+                .zip(&q)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(e < 1e-12, "{w}x{h} r={r} eps={eps}: {e:e}");
+        }
+    }
 }

@@ -93,10 +93,10 @@ pub fn main(a: BenchArgs) -> Result<()> {
             let mut times = Vec::with_capacity(repeat as usize);
             match a.backend {
                 BackendChoice::Cpu => {
-                    spindrift_cpu::guided::guided_filter(dims, &img, radius, eps, &mut out)?;
+                    spindrift_cpu::guided::guided_filter(dims, &img, radius, eps as f64, &mut out)?;
                     for _ in 0..repeat {
                         let t = Instant::now();
-                        spindrift_cpu::guided::guided_filter(dims, &img, radius, eps, &mut out)?;
+                        spindrift_cpu::guided::guided_filter(dims, &img, radius, eps as f64, &mut out)?;
                         times.push(t.elapsed().as_secs_f64() * 1e6);
                     }
                 }

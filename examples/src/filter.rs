@@ -20,7 +20,7 @@ pub struct FilterArgs {
     pub radius: u32,
     /// Regulariser ε, in the image's units squared.
     #[arg(long, default_value_t = 0.01)]
-    pub eps: f32,
+    pub eps: f64,
     /// Backend.
     #[arg(long, value_enum, default_value_t = BackendChoice::Cpu)]
     pub backend: BackendChoice,
@@ -77,7 +77,7 @@ pub fn main(a: FilterArgs) -> Result<()> {
     }
 }
 
-fn filter_f32(b: BackendChoice, dims: Dims, data: &[f32], r: u32, eps: f32) -> Result<Vec<f32>> {
+fn filter_f32(b: BackendChoice, dims: Dims, data: &[f32], r: u32, eps: f64) -> Result<Vec<f32>> {
     let mut out = vec![0.0f32; data.len()];
     match b {
         BackendChoice::Cpu => {
@@ -91,7 +91,7 @@ fn filter_f32(b: BackendChoice, dims: Dims, data: &[f32], r: u32, eps: f32) -> R
                 let mut input = g.alloc(data.len())?;
                 g.upload(&mut input, data)?;
                 let mut o = g.alloc(data.len())?;
-                g.guided_filter(dims, &input, r, eps, &mut o)?;
+                g.guided_filter(dims, &input, r, eps as f32, &mut o)?;
                 g.download(&o, &mut out)?;
             }
             #[cfg(not(feature = "wgpu"))]
