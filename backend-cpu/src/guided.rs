@@ -1,9 +1,9 @@
 //! Guided filter (twin of `core::guided` and `shaders/guided.wgsl`): masked first-stage
-//! box sums of (1, p, p²) in float64, the per-pixel coefficients of eq. 6–7, then box sums
-//! of (a, b) and eq. 8. Generic over the pixel type: `f32` for the pipeline, `f64` for
+//! box sums of (1, p, p²) in float64 fused with the per-pixel coefficients of eq. 6–7,
+//! then box sums of (a, b) fused with eq. 8. Generic over the pixel type: `f32` for the pipeline, `f64` for
 //! float64 images given to `spindrift filter`; the sums are float64 either way.
 
-use crate::boxsum::box_sum;
+use crate::boxsum::{box_filter, with_scratch, Scratch};
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
@@ -47,44 +47,53 @@ pub fn guided_filter<T: Real>(
         .map(|p| (1usize, p.to_f64()))
         .reduce(|| (0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
     let shift = if cnt > 0 { tot / cnt as f64 } else { 0.0 };
-    let src: Vec<[f64; 3]> = input
-        .par_iter()
-        .map(|&p| {
-            if fluid(p) {
-                let p = p.to_f64() - shift;
-                [1.0, p, p * p]
-            } else {
-                [0.0; 3]
-            }
-        })
-        .collect();
-    let mut tmp = vec![[0.0f64; 3]; n];
-    let mut sums = vec![[0.0f64; 3]; n];
-    box_sum(w, h, r, &src, &mut tmp, &mut sums);
-    let ab: Vec<[f64; 2]> = sums
-        .par_iter()
-        .map(|s| {
-            // The count is a sum of ones: exact; round anyway against drift.
-            let (a, b) = coefficients(s[0].round(), s[1], s[2], eps);
-            [a, b]
-        })
-        .collect();
-    drop(src);
-    let mut tmp2 = vec![[0.0f64; 2]; n];
-    let mut sab = vec![[0.0f64; 2]; n];
-    box_sum(w, h, r, &ab, &mut tmp2, &mut sab);
-    out.par_chunks_mut(w).enumerate().for_each(|(z, row)| {
-        let cz = clipped_count(z, r, h);
-        for (x, o) in row.iter_mut().enumerate() {
-            let i = z * w + x;
-            let p = input[i];
-            *o = if fluid(p) {
-                let count = (clipped_count(x, r, w) * cz) as f64;
-                T::from_f64(output(count, sab[i][0], sab[i][1], p.to_f64() - shift) + shift)
-            } else {
-                T::from_f64(EMPTY as f64)
-            };
-        }
+    with_scratch::<2, ()>(Scratch::Image, n, |ab| {
+        // Stage 1 (eq. 6–7): masked sums of (1, p, p²) → (a_k, b_k).
+        box_filter(
+            w,
+            h,
+            r,
+            |i| {
+                let p = input[i];
+                if fluid(p) {
+                    let p = p.to_f64() - shift;
+                    [1.0, p, p * p]
+                } else {
+                    [0.0; 3]
+                }
+            },
+            // The count is a sum of ones and zeros: exact in float64.
+            |_, _, s| {
+                let (a, b) = coefficients(s[0], s[1], s[2], eps);
+                [a, b]
+            },
+            ab,
+        );
+        // Stage 2 (eq. 8): window means of (a, b) over all pixels of the clipped window.
+        let ab = &*ab;
+        // 1/count of the clipped window = (1/count_x)·(1/count_z), tabulated per axis.
+        let inv_x: Vec<f64> = (0..w)
+            .map(|x| 1.0 / clipped_count(x, r, w) as f64)
+            .collect();
+        let inv_z: Vec<f64> = (0..h)
+            .map(|z| 1.0 / clipped_count(z, r, h) as f64)
+            .collect();
+        box_filter(
+            w,
+            h,
+            r,
+            |i| ab[i],
+            |x, z, s| {
+                let p = input[z * w + x];
+                if fluid(p) {
+                    let inv = inv_x[x] * inv_z[z];
+                    T::from_f64(output(inv, s[0], s[1], p.to_f64() - shift) + shift)
+                } else {
+                    T::from_f64(EMPTY as f64)
+                }
+            },
+            out,
+        );
     });
     Ok(())
 }

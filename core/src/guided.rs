@@ -24,18 +24,20 @@ pub fn coefficients<T: Real>(count: T, sum: T, sum_sq: T, eps: T) -> (T, T) {
     if !(count > T::ZERO) {
         return (T::ZERO, T::ZERO);
     }
-    let mean = sum / count;
+    let inv = T::ONE / count;
+    let mean = sum * inv;
     // max(·, 0): the rounding of E[p²] − E[p]² may go slightly negative.
-    let var = (sum_sq / count - mean * mean).max(T::ZERO);
+    let var = (sum_sq * inv - mean * mean).max(T::ZERO);
     let den = var + eps;
     let a = if den > T::ZERO { var / den } else { T::ZERO };
     (a, mean - a * mean)
 }
 
-/// Eq. 8: `q_i = ā_i·I_i + b̄_i` from the window sums of a and b over `count` windows.
+/// Eq. 8: `q_i = ā_i·I_i + b̄_i` from the window sums of a and b and the reciprocal of the
+/// number of windows (`1/count`, a product of per-axis reciprocals a backend tabulates).
 #[inline]
-pub fn output<T: Real>(count: T, sum_a: T, sum_b: T, guide: T) -> T {
-    (sum_a / count) * guide + sum_b / count
+pub fn output<T: Real>(inv_count: T, sum_a: T, sum_b: T, guide: T) -> T {
+    (sum_a * guide + sum_b) * inv_count
 }
 
 /// The multi-scale detail feature before scaling: the mean over the three radii of the
