@@ -1,21 +1,26 @@
-//! Clipped-window box sums in float64, in bands of rows processed in parallel.
+//! Clipped-window box sums in float64 over "row-planar" images: K planes stored row by
+//! row, `buf[(z·K + k)·w + x]`, so that one row of every plane is one contiguous slice.
 //!
-//! Each band computes the horizontal sliding sums of its rows plus an r-row halo (the
-//! order of `core::guided::sliding_sum`: add the entering value, then subtract the leaving
-//! one), then slides a per-column accumulator down its rows. Cost per band
-//! O((rows + 2r)·w), independent of r once bands are much taller than r. The source is read
-//! through `load` and each window sum mapped through `store`, so a caller fuses its
-//! per-pixel work into the passes and no full-size intermediate of sums is stored.
+//! Bands of rows run in parallel. A band takes, for its rows plus an r-row halo, the
+//! horizontal window sums of each plane from a float64 prefix sum of the row
+//! (`P[x+r+1] − P[x−r]`, clipped at the border), then slides a per-column accumulator down
+//! its rows (`acc += H[z+r+1] − H[z−r]`) — both loops over contiguous slices, which the
+//! compiler vectorises. Cost O(n·K) per call, independent of r once bands are much taller
+//! than r. The inputs are shifted by their mean (see `guided.rs`), so the prefix sums of a
+//! row (≤ a few thousand terms of |v| ≲ 1) lose nothing measurable in float64.
 
 use rayon::prelude::*;
 use spindrift_core::guided::clipped_window;
 use std::cell::RefCell;
 
+/// Minimum rows per band (a band is one rayon task).
+const BAND_ROWS: usize = 16;
+
 thread_local! {
     /// Per-thread scratch, reused across calls: fresh multi-megabyte allocations are
     /// served by mmap and cost more in page faults than the filter itself.
-    static SCRATCH: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
-    /// The caller's scratch for a whole-image intermediate (kept apart from the bands').
+    static BAND_SCRATCH: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+    /// The caller's scratch for whole-image intermediates (kept apart from the bands').
     static IMAGE_SCRATCH: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
 }
 
@@ -24,131 +29,117 @@ thread_local! {
 pub(crate) enum Scratch {
     /// Per-band buffers inside a parallel pass.
     Band,
-    /// A whole-image intermediate owned by the caller of the passes.
+    /// Whole-image intermediates owned by the caller of the passes.
     Image,
 }
 
-/// Runs `f` with a zeroed scratch slice of `len` arrays of K floats from this thread's
-/// cache.
-pub(crate) fn with_scratch<const K: usize, R>(
-    which: Scratch,
-    len: usize,
-    f: impl FnOnce(&mut [[f64; K]]) -> R,
-) -> R
-where
-    [f64; K]: bytemuck::Pod,
-{
+/// Runs `f` with a scratch slice of `len` floats from this thread's cache (a fresh
+/// allocation if the cache is already in use on this thread). The contents are arbitrary:
+/// callers write before they read.
+pub(crate) fn with_scratch<R>(which: Scratch, len: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
     let key = match which {
-        Scratch::Band => &SCRATCH,
+        Scratch::Band => &BAND_SCRATCH,
         Scratch::Image => &IMAGE_SCRATCH,
     };
-    key.with(|cell| {
-        // A nested call on the same thread (rayon work stealing while we wait) gets its
-        // own buffer instead of panicking on the borrow.
-        match cell.try_borrow_mut() {
-            Ok(mut v) => {
-                if v.len() < len * K {
-                    v.resize(len * K, 0.0);
-                }
-                let s = &mut v[..len * K];
-                s.fill(0.0);
-                f(bytemuck::cast_slice_mut(s))
+    key.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut v) => {
+            if v.len() < len {
+                v.resize(len, 0.0);
             }
-            Err(_) => f(&mut vec![[0.0f64; K]; len]),
+            f(&mut v[..len])
         }
+        Err(_) => f(&mut vec![0.0f64; len]),
     })
 }
 
-/// Rows per band (a band is one rayon task).
-const BAND_ROWS: usize = 24;
+/// Horizontal clipped-window sums of one row: `out[x] = Σ_{|j−x| ≤ r} v[j]`, via the
+/// prefix `pre` (w + 1 long). The interior is one subtraction of two shifted slices.
+#[inline]
+fn row_window_sums(v: &[f64], r: usize, pre: &mut [f64], out: &mut [f64]) {
+    let w = v.len();
+    pre[0] = 0.0;
+    let mut s = 0.0;
+    for (p, &x) in pre[1..=w].iter_mut().zip(v) {
+        s += x;
+        *p = s;
+    }
+    // Left border: windows clipped at 0; interior: pre[x+r+1] − pre[x−r]; right border:
+    // windows clipped at w.
+    let left = r.min(w);
+    let right = w.saturating_sub(r + 1).max(left);
+    for x in 0..left {
+        out[x] = pre[(x + r + 1).min(w)];
+    }
+    if right > left {
+        // Here left = r, so left − r = 0.
+        for ((o, a), b) in out[left..right]
+            .iter_mut()
+            .zip(&pre[left + r + 1..right + r + 1])
+            .zip(&pre[left - r..right - r])
+        {
+            *o = a - b;
+        }
+    }
+    for x in right..w {
+        out[x] = pre[w] - pre[x.saturating_sub(r)];
+    }
+}
 
-/// `out[i] = store(x, z, Σ_{j ∈ window(i)} load(j))` over the clipped (2r+1)² windows,
-/// i = z·w + x.
-pub(crate) fn box_filter<const K: usize, O: Send>(
+/// Box sums of the K row-planar planes of `src` (w × h) into `dst` (same layout).
+pub(crate) fn box_sum_planes<const K: usize>(
     w: usize,
     h: usize,
     r: usize,
-    load: impl Fn(usize) -> [f64; K] + Sync,
-    store: impl Fn(usize, usize, [f64; K]) -> O + Sync,
-    out: &mut [O],
-) where
-    [f64; K]: bytemuck::Pod,
-{
+    src: &[f64],
+    dst: &mut [f64],
+) {
     if w == 0 || h == 0 {
         return;
     }
-    // Enough bands to keep every thread busy, tall enough that the 2r-row halo stays small.
     let threads = rayon::current_num_threads().max(1);
+    // Enough bands to keep every thread busy, tall enough that the 2r halo stays small.
     let band = h.div_ceil(2 * threads).max(BAND_ROWS).max(4 * r).min(h);
-    out.par_chunks_mut(w * band)
+    let row = K * w;
+    dst.par_chunks_mut(row * band)
         .enumerate()
-        .for_each(|(b, out_band)| {
+        .for_each(|(b, out)| {
             let z0 = b * band;
-            let rows = out_band.len() / w;
+            let rows = out.len() / row;
             let lo = z0.saturating_sub(r);
-            let hi = (z0 + rows + r).min(h); // exclusive
-            with_scratch::<K, ()>(Scratch::Band, (hi - lo + 1) * w, |buf| {
-                let (hs, acc) = buf.split_at_mut((hi - lo) * w);
-                // Horizontal sums of rows lo..hi.
+            let hi = (z0 + rows + r).min(h);
+            with_scratch(Scratch::Band, (hi - lo) * row + row + w + 1, |buf| {
+                let (hs, rest) = buf.split_at_mut((hi - lo) * row);
+                let (acc, pre) = rest.split_at_mut(row);
                 for z in lo..hi {
-                    let row = &mut hs[(z - lo) * w..(z - lo + 1) * w];
-                    let base = z * w;
-                    let mut acc = [0.0f64; K];
-                    for j in 0..=r.min(w - 1) {
-                        let v = load(base + j);
-                        for k in 0..K {
-                            acc[k] += v[k];
-                        }
-                    }
-                    for (i, o) in row.iter_mut().enumerate() {
-                        *o = acc;
-                        if i + r + 1 < w {
-                            let v = load(base + i + r + 1);
-                            for k in 0..K {
-                                acc[k] += v[k];
-                            }
-                        }
-                        if i >= r {
-                            let v = load(base + i - r);
-                            for k in 0..K {
-                                acc[k] -= v[k];
-                            }
-                        }
+                    for k in 0..K {
+                        let s = &src[(z * K + k) * w..(z * K + k + 1) * w];
+                        let o = &mut hs[((z - lo) * K + k) * w..((z - lo) * K + k + 1) * w];
+                        row_window_sums(s, r, pre, o);
                     }
                 }
-                // Vertical sliding sums down the band.
                 let (wlo, whi) = clipped_window(z0, r, h);
+                acc.fill(0.0);
                 for z in wlo..=whi {
-                    let row = &hs[(z - lo) * w..(z - lo + 1) * w];
-                    for (a, v) in acc.iter_mut().zip(row) {
-                        for k in 0..K {
-                            a[k] += v[k];
-                        }
+                    for (a, v) in acc.iter_mut().zip(&hs[(z - lo) * row..(z - lo + 1) * row]) {
+                        *a += v;
                     }
                 }
                 for dz in 0..rows {
                     let z = z0 + dz;
-                    let orow = &mut out_band[dz * w..(dz + 1) * w];
-                    for (x, o) in orow.iter_mut().enumerate() {
-                        *o = store(x, z, acc[x]);
-                    }
+                    out[dz * row..(dz + 1) * row].copy_from_slice(acc);
                     if dz + 1 == rows {
                         break; // the next row belongs to another band
                     }
                     if z + r + 1 < h {
-                        let row = &hs[(z + r + 1 - lo) * w..(z + r + 2 - lo) * w];
-                        for (a, v) in acc.iter_mut().zip(row) {
-                            for k in 0..K {
-                                a[k] += v[k];
-                            }
+                        let add = &hs[(z + r + 1 - lo) * row..(z + r + 2 - lo) * row];
+                        for (a, v) in acc.iter_mut().zip(add) {
+                            *a += v;
                         }
                     }
                     if z >= r {
-                        let row = &hs[(z - r - lo) * w..(z - r + 1 - lo) * w];
-                        for (a, v) in acc.iter_mut().zip(row) {
-                            for k in 0..K {
-                                a[k] -= v[k];
-                            }
+                        let sub = &hs[(z - r - lo) * row..(z - r + 1 - lo) * row];
+                        for (a, v) in acc.iter_mut().zip(sub) {
+                            *a -= v;
                         }
                     }
                 }

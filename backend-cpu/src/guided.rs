@@ -1,9 +1,16 @@
-//! Guided filter (twin of `core::guided` and `shaders/guided.wgsl`): masked first-stage
-//! box sums of (1, p, p²) in float64 fused with the per-pixel coefficients of eq. 6–7,
-//! then box sums of (a, b) fused with eq. 8. Generic over the pixel type: `f32` for the pipeline, `f64` for
-//! float64 images given to `spindrift filter`; the sums are float64 either way.
+//! Guided filter (twin of `core::guided` and `shaders/guided.wgsl`), guidance = input.
+//!
+//! 1. Shift by the mean fluid value c (a is shift-invariant, b and q shift with it; the
+//!    sums of p² then cancel far less, since σ² ≪ p̄² in a depth image).
+//! 2. Masked box sums of the planes (1, p − c, (p − c)²) in float64 ([`crate::boxsum`]).
+//! 3. The per-pixel coefficients of eq. 6–7 ([`coefficients`]).
+//! 4. Box sums of the planes (a, b) over all pixels of the clipped window.
+//! 5. Eq. 8 ([`output`]), plus c.
+//!
+//! Generic over the pixel type: `f32` for the pipeline, `f64` for float64 images given to
+//! `spindrift filter`; the sums are float64 either way.
 
-use crate::boxsum::{box_filter, with_scratch, Scratch};
+use crate::boxsum::{box_sum_planes, with_scratch, Scratch};
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
@@ -17,7 +24,7 @@ fn fluid<T: Real>(v: T) -> bool {
     v.to_f64() < EMPTY_THRESHOLD as f64
 }
 
-/// The filter on a host slice (what `ImageStages::guided_filter` runs).
+/// The filter on host slices (what `ImageStages::guided_filter` runs).
 pub fn guided_filter<T: Real>(
     dims: Dims,
     input: &[T],
@@ -39,61 +46,75 @@ pub fn guided_filter<T: Real>(
         return Ok(());
     }
     let (w, h, r) = (dims.width as usize, dims.height as usize, radius as usize);
-    // Shift by the mean fluid value: a is shift-invariant, b and q shift with it, and the
-    // box sums of p² then cancel far less (σ² ≪ p̄² for depth images).
     let (cnt, tot) = input
-        .par_iter()
-        .filter(|p| fluid(**p))
-        .map(|p| (1usize, p.to_f64()))
+        .par_chunks(w.max(1) * 16)
+        .map(|c| {
+            c.iter().fold((0usize, 0.0f64), |(n, s), &p| {
+                if fluid(p) {
+                    (n + 1, s + p.to_f64())
+                } else {
+                    (n, s)
+                }
+            })
+        })
         .reduce(|| (0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
     let shift = if cnt > 0 { tot / cnt as f64 } else { 0.0 };
-    with_scratch::<2, ()>(Scratch::Image, n, |ab| {
-        // Stage 1 (eq. 6–7): masked sums of (1, p, p²) → (a_k, b_k).
-        box_filter(
-            w,
-            h,
-            r,
-            |i| {
-                let p = input[i];
-                if fluid(p) {
-                    let p = p.to_f64() - shift;
-                    [1.0, p, p * p]
-                } else {
-                    [0.0; 3]
+    let inv_x: Vec<f64> = (0..w)
+        .map(|x| 1.0 / clipped_count(x, r, w) as f64)
+        .collect();
+    let inv_z: Vec<f64> = (0..h)
+        .map(|z| 1.0 / clipped_count(z, r, h) as f64)
+        .collect();
+    with_scratch(Scratch::Image, 10 * n, |buf| {
+        let (p3, rest) = buf.split_at_mut(3 * n);
+        let (s3, rest) = rest.split_at_mut(3 * n);
+        let (ab, sab) = rest.split_at_mut(2 * n);
+        // Planes (1, p − c, (p − c)²), 0 where there is no fluid.
+        p3.par_chunks_mut(3 * w)
+            .zip(input.par_chunks(w))
+            .for_each(|(o, row)| {
+                let (m, rest) = o.split_at_mut(w);
+                let (p, pp) = rest.split_at_mut(w);
+                for x in 0..w {
+                    let (mx, v) = if fluid(row[x]) {
+                        (1.0, row[x].to_f64() - shift)
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    m[x] = mx;
+                    p[x] = v;
+                    pp[x] = v * v;
                 }
-            },
-            // The count is a sum of ones and zeros: exact in float64.
-            |_, _, s| {
-                let (a, b) = coefficients(s[0], s[1], s[2], eps);
-                [a, b]
-            },
-            ab,
-        );
-        // Stage 2 (eq. 8): window means of (a, b) over all pixels of the clipped window.
-        let ab = &*ab;
-        // 1/count of the clipped window = (1/count_x)·(1/count_z), tabulated per axis.
-        let inv_x: Vec<f64> = (0..w)
-            .map(|x| 1.0 / clipped_count(x, r, w) as f64)
-            .collect();
-        let inv_z: Vec<f64> = (0..h)
-            .map(|z| 1.0 / clipped_count(z, r, h) as f64)
-            .collect();
-        box_filter(
-            w,
-            h,
-            r,
-            |i| ab[i],
-            |x, z, s| {
-                let p = input[z * w + x];
-                if fluid(p) {
-                    let inv = inv_x[x] * inv_z[z];
-                    T::from_f64(output(inv, s[0], s[1], p.to_f64() - shift) + shift)
-                } else {
-                    T::from_f64(EMPTY as f64)
+            });
+        box_sum_planes::<3>(w, h, r, p3, s3);
+        // Eq. 6–7 per pixel.
+        ab.par_chunks_mut(2 * w)
+            .zip(s3.par_chunks(3 * w))
+            .for_each(|(o, s)| {
+                let (a, b) = o.split_at_mut(w);
+                for x in 0..w {
+                    let (ak, bk) = coefficients(s[x], s[w + x], s[2 * w + x], eps);
+                    a[x] = ak;
+                    b[x] = bk;
                 }
-            },
-            out,
-        );
+            });
+        box_sum_planes::<2>(w, h, r, ab, sab);
+        // Eq. 8 per pixel.
+        out.par_chunks_mut(w)
+            .zip(input.par_chunks(w))
+            .zip(sab.par_chunks(2 * w))
+            .enumerate()
+            .for_each(|(z, ((o, row), s))| {
+                for x in 0..w {
+                    let p = row[x];
+                    o[x] = if fluid(p) {
+                        let inv = inv_x[x] * inv_z[z];
+                        T::from_f64(output(inv, s[x], s[w + x], p.to_f64() - shift) + shift)
+                    } else {
+                        T::from_f64(EMPTY as f64)
+                    };
+                }
+            });
     });
     Ok(())
 }

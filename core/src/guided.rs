@@ -21,10 +21,9 @@ pub fn clipped_window(i: usize, r: usize, n: usize) -> (usize, usize) {
 /// fluid gives `(0, 0)`; it never contributes to a fluid pixel's output.
 #[inline]
 pub fn coefficients<T: Real>(count: T, sum: T, sum_sq: T, eps: T) -> (T, T) {
-    if !(count > T::ZERO) {
-        return (T::ZERO, T::ZERO);
-    }
-    let inv = T::ONE / count;
+    // Branch-free apart from two selects, so a backend's loop over pixels vectorises.
+    // count is 0 or ≥ 1; for 0 the sums are 0 and so are a and b.
+    let inv = T::ONE / count.max(T::ONE);
     let mean = sum * inv;
     // max(·, 0): the rounding of E[p²] − E[p]² may go slightly negative.
     let var = (sum_sq * inv - mean * mean).max(T::ZERO);

@@ -132,18 +132,34 @@ pub fn main(a: BenchArgs) -> Result<()> {
     }
 }
 
-/// A synthetic frame sequence: depth-like waves that travel, and a velocity field.
+/// A synthetic frame sequence at d_p = pixel = 1/288 of a 1 m domain: a calm surface with
+/// 1% noise and, in a disc covering ~5% of the image, a breaking bump with ripples and a
+/// velocity that jumps every frame, so the regression has two classes to separate.
 pub fn synthetic_frame(dims: Dims, k: u32) -> (Vec<f32>, Vec<f32>) {
     let (w, h) = (dims.width as usize, dims.height as usize);
-    let mut d = depth_like(dims, k + 1);
+    let dp = 1.0 / 288.0f32;
+    let mut d = vec![0.0f32; w * h];
     let mut v = vec![0.0f32; 3 * w * h];
+    let u = |node: usize, index: u32| {
+        2.0 * uniform(Counter {
+            seed: 5,
+            frame: k,
+            node: node as u32,
+            index,
+        }) - 1.0
+    };
+    let (cx, cz, rad) = (w as f32 * 0.5, h as f32 * 0.5, h as f32 * 0.2);
     for z in 0..h {
         for x in 0..w {
             let i = z * w + x;
-            let phase = x as f32 * 0.2 - k as f32 * 0.3;
-            d[i] = d[i] * 0.5 + 0.01 * phase.sin();
-            v[3 * i] = phase.cos();
-            v[3 * i + 1] = 0.1 * (phase * 2.0).sin();
+            d[i] = 0.5 + 0.01 * dp * u(i, 0);
+            if (x as f32 - cx).hypot(z as f32 - cz) < rad {
+                d[i] -= 2.5 * dp
+                    + 1.5 * dp * ((x as f32 * 2.1 + k as f32).sin() * (z as f32 * 2.1).cos());
+                for c in 0..3 {
+                    v[3 * i + c] = u(i, 1 + c as u32);
+                }
+            }
         }
     }
     (d, v)
@@ -165,7 +181,8 @@ fn bench_analysis(
         SolverKind::parse(solver).ok_or_else(|| anyhow::anyhow!("unknown solver `{solver}`"))?;
     let dims = Dims::new(width, height);
     let params = AnalysisParams::with_solver(kind);
-    let scales = SceneScales::new(0.0078, 0.0052, 1.0);
+    let dp = 1.0 / 288.0;
+    let scales = SceneScales::new(dp, dp, 1.0);
     let frames: Vec<_> = (0..8).map(|k| synthetic_frame(dims, k)).collect();
     match b {
         BackendChoice::Cpu => {
@@ -174,14 +191,16 @@ fn bench_analysis(
             let mut scratch = vec![0.0f32; 4 * dims.len()];
             let mut times = Vec::new();
             let mut iters = Vec::new();
-            for k in 0..(repeat + 4) {
+            // Warm up long enough for the splash class to form (about 20 frames).
+            let warm = 30;
+            for k in 0..(repeat + warm) {
                 let (d, v) = &frames[(k % 8) as usize];
                 an.set_layer(&be, 0, d, Some(v), &mut scratch)?;
                 let t = Instant::now();
                 let rep = an.analyze_layer(&be, 0)?;
                 let dt = t.elapsed().as_secs_f64() * 1e6;
                 an.end_frame(&be)?;
-                if k >= 4 {
+                if k >= warm {
                     times.push(dt);
                     iters.push(rep.reductions as f64);
                 }
