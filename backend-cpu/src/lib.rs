@@ -5,6 +5,8 @@
 //! stage, named as in the core and the WGSL shaders.
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
+// Kernels index several buffers with one pixel index, as the WGSL twins do.
+#![allow(clippy::needless_range_loop)]
 
 mod boxsum;
 pub mod capture;

@@ -164,8 +164,10 @@ fn temporal_term_reduces_flicker() {
         })
     };
     let with = run(dims, AnalysisParams::default(), seq());
-    let mut p0 = AnalysisParams::default();
-    p0.mu = 0.0;
+    let p0 = AnalysisParams {
+        mu: 0.0,
+        ..Default::default()
+    };
     let without = run(dims, p0, seq());
     let (fw, fo) = (flicker(&with), flicker(&without));
     eprintln!("flicker: mu=5 {fw:.4}, mu=0 {fo:.4}");

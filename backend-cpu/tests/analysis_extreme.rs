@@ -93,8 +93,10 @@ fn large_alpha1_with_newton_and_gradient_stays_finite() {
 fn vanishing_eps_stays_finite() {
     let dims = Dims::new(48, 24);
     for eps in [1e-6f32, 1e-12, 1e-30, 0.0] {
-        let mut p = AnalysisParams::default();
-        p.eps = eps;
+        let p = AnalysisParams {
+            eps,
+            ..Default::default()
+        };
         run_checked(dims, p, base_scales(), 1, splashy(dims));
     }
 }
@@ -220,8 +222,10 @@ fn calm_multi_layer_tank_has_low_level_criterion() {
 fn bad_parameters_and_shapes_are_typed_errors() {
     let b = CpuBackend::new();
     let dims = Dims::new(4, 4);
-    let mut p = AnalysisParams::default();
-    p.eps = -1.0;
+    let p = AnalysisParams {
+        eps: -1.0,
+        ..Default::default()
+    };
     let e = Analyzer::new(&b, dims, 1, p, base_scales()).err().unwrap();
     assert_eq!(spindrift_core::Error::kind(&e), ErrorKind::InvalidParameter);
     let e = Analyzer::new(&b, dims, 9, AnalysisParams::default(), base_scales())

@@ -30,6 +30,9 @@
 #![no_std]
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
+// Math code: index loops over small fixed matrices read like the equations they implement,
+// and `!(x > 0)` is the deliberate NaN-rejecting form of a comparison.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 #[cfg(feature = "alloc")]
 extern crate alloc;

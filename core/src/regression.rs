@@ -86,8 +86,9 @@ pub struct Moments<T> {
 }
 
 impl<T: Real> Moments<T> {
-    /// Element-wise sum (the `add` of the fixed-order reduction).
+    /// Element-wise sum (the `add` of the fixed-order reduction; also `+`).
     #[inline]
+    #[allow(clippy::should_implement_trait)]
     pub fn add(mut self, o: Self) -> Self {
         self.count += o.count;
         for c in 0..2 {
@@ -120,6 +121,14 @@ impl<T: Real> Moments<T> {
             }
         }
         m
+    }
+}
+
+impl<T: Real> core::ops::Add for Moments<T> {
+    type Output = Self;
+    #[inline]
+    fn add(self, o: Self) -> Self {
+        Moments::add(self, o)
     }
 }
 
