@@ -6,7 +6,7 @@ use crate::CpuError;
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
 use spindrift_core::reduce::{chunk_count, tree_combine, CHUNK};
-use spindrift_core::regression::{moment_term, update_y_pixel, Moments, Theta, YUpdate};
+use spindrift_core::regression::{accumulate_moment, update_y_pixel, Moments, Theta, YUpdate};
 use spindrift_core::Dims;
 
 #[inline]
@@ -30,13 +30,7 @@ pub(crate) fn logistic_moments(
         .map(|c| {
             let mut acc = Moments::<f32>::default();
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                acc = acc.add(moment_term(
-                    feat(features, i),
-                    y[i],
-                    theta,
-                    intercept,
-                    hessian,
-                ));
+                accumulate_moment(&mut acc, feat(features, i), y[i], theta, intercept, hessian);
             }
             acc
         })

@@ -81,8 +81,24 @@ pub fn height_neighbourhood(
     z: u32,
     depth_scale: f32,
 ) -> [[f32; 3]; 3] {
-    let c = depth[dims.index(x, z)];
+    let i = dims.index(x, z);
+    let c = depth[i];
     let mut n = [[0.0f32; 3]; 3];
+    let w = dims.width as usize;
+    if x > 0 && z > 0 && x + 1 < dims.width && z + 1 < dims.height {
+        // Interior: three contiguous triples, no bounds logic per neighbour.
+        let base = i - w - 1;
+        for (dz, row) in n.iter_mut().enumerate() {
+            let src = &depth[base + dz * w..base + dz * w + 3];
+            for (v, &nd) in row.iter_mut().zip(src) {
+                let d = if is_fluid(nd) { nd } else { c };
+                // Relative to the centre: curvature only needs differences, and this
+                // keeps depths of 1e6 world units from swamping the rounding.
+                *v = -(d - c) * depth_scale;
+            }
+        }
+        return n;
+    }
     for (dz, row) in n.iter_mut().enumerate() {
         for (dx, v) in row.iter_mut().enumerate() {
             let xx = x as i64 + dx as i64 - 1;
@@ -94,8 +110,6 @@ pub fn height_neighbourhood(
                     d = nd;
                 }
             }
-            // Relative to the centre: curvature only needs differences, and this keeps
-            // depths of 1e6 world units from swamping the rounding.
             *v = -(d - c) * depth_scale;
         }
     }

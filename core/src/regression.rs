@@ -178,6 +178,54 @@ pub fn moment_term<T: Real>(
     m
 }
 
+/// Adds one pixel's [`moment_term`] into `acc` in place, with the same operations in the
+/// same order (so the fixed-order sums are bit-identical to summing the terms), without
+/// materialising the term: what a backend's inner loop calls.
+#[inline]
+pub fn accumulate_moment<T: Real>(
+    acc: &mut Moments<T>,
+    f: [T; 4],
+    y: T,
+    theta: &Theta<T>,
+    intercept: bool,
+    hessian: bool,
+) {
+    if !(f[3] > T::ZERO) {
+        // A zero term: adding +0.0 leaves every partial sum unchanged, except −0.0 → +0.0,
+        // which cannot occur (sums start at +0.0).
+        return;
+    }
+    let xm = model_vector(f, intercept);
+    let z = logit(theta, &xm);
+    let e = (-z.abs()).exp();
+    let h = if z >= T::ZERO {
+        T::ONE / (T::ONE + e)
+    } else {
+        e / (T::ONE + e)
+    };
+    let sp = z.max(T::ZERO) + e.ln_1p();
+    let sp_neg = sp - z;
+    let loss = y * sp_neg + (T::ONE - y) * sp;
+    let cls = [y, T::ONE - y];
+    let r = h - y;
+    let curv = h * (T::ONE - h);
+    acc.count += T::ONE;
+    for c in 0..2 {
+        acc.mass[c] += cls[c];
+        acc.cost[c] += cls[c] * loss;
+        for j in 0..4 {
+            acc.grad[c][j] += cls[c] * r * xm[j];
+        }
+        if hessian {
+            for j in 0..4 {
+                for k in j..4 {
+                    acc.hess[c][packed(j, k)] += cls[c] * curv * xm[j] * xm[k];
+                }
+            }
+        }
+    }
+}
+
 /// The y update of one pixel for fixed θ.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum YUpdate<T> {
