@@ -85,13 +85,18 @@ fn row_window_sums(v: &[f64], r: usize, pre: &mut [f64], out: &mut [f64]) {
     }
 }
 
-/// Box sums of the K row-planar planes of `src` (w × h) into `dst` (same layout).
-pub(crate) fn box_sum_planes<const K: usize>(
+/// Clipped-window box sums of K row-planar planes, fused with their producer and consumer:
+/// `src_row(z, planes)` fills the K·w plane values of row z, and `finish_row(z, sums, out)`
+/// turns the K·w window sums of row z into that row of `out` (`out_w` elements per row).
+/// One parallel pass over bands of rows; every intermediate lives in per-thread scratch.
+pub(crate) fn box_rows<const K: usize, O: Send>(
     w: usize,
     h: usize,
     r: usize,
-    src: &[f64],
-    dst: &mut [f64],
+    src_row: impl Fn(usize, &mut [f64]) + Sync,
+    finish_row: impl Fn(usize, &[f64], &mut [O]) + Sync,
+    out: &mut [O],
+    out_w: usize,
 ) {
     if w == 0 || h == 0 {
         return;
@@ -100,21 +105,22 @@ pub(crate) fn box_sum_planes<const K: usize>(
     // Enough bands to keep every thread busy, tall enough that the 2r halo stays small.
     let band = h.div_ceil(2 * threads).max(BAND_ROWS).max(4 * r).min(h);
     let row = K * w;
-    dst.par_chunks_mut(row * band)
+    out.par_chunks_mut(out_w * band)
         .enumerate()
         .for_each(|(b, out)| {
             let z0 = b * band;
-            let rows = out.len() / row;
+            let rows = out.len() / out_w;
             let lo = z0.saturating_sub(r);
             let hi = (z0 + rows + r).min(h);
-            with_scratch(Scratch::Band, (hi - lo) * row + row + w + 1, |buf| {
+            with_scratch(Scratch::Band, (hi - lo) * row + 2 * row + w + 1, |buf| {
                 let (hs, rest) = buf.split_at_mut((hi - lo) * row);
-                let (acc, pre) = rest.split_at_mut(row);
+                let (acc, rest) = rest.split_at_mut(row);
+                let (planes, pre) = rest.split_at_mut(row);
                 for z in lo..hi {
+                    src_row(z, planes);
                     for k in 0..K {
-                        let s = &src[(z * K + k) * w..(z * K + k + 1) * w];
                         let o = &mut hs[((z - lo) * K + k) * w..((z - lo) * K + k + 1) * w];
-                        row_window_sums(s, r, pre, o);
+                        row_window_sums(&planes[k * w..(k + 1) * w], r, pre, o);
                     }
                 }
                 let (wlo, whi) = clipped_window(z0, r, h);
@@ -126,7 +132,7 @@ pub(crate) fn box_sum_planes<const K: usize>(
                 }
                 for dz in 0..rows {
                     let z = z0 + dz;
-                    out[dz * row..(dz + 1) * row].copy_from_slice(acc);
+                    finish_row(z, acc, &mut out[dz * out_w..(dz + 1) * out_w]);
                     if dz + 1 == rows {
                         break; // the next row belongs to another band
                     }

@@ -10,7 +10,7 @@
 //! Generic over the pixel type: `f32` for the pipeline, `f64` for float64 images given to
 //! `spindrift filter`; the sums are float64 either way.
 
-use crate::boxsum::{box_sum_planes, with_scratch, Scratch};
+use crate::boxsum::{box_rows, with_scratch, Scratch};
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
@@ -65,15 +65,15 @@ pub fn guided_filter<T: Real>(
     let inv_z: Vec<f64> = (0..h)
         .map(|z| 1.0 / clipped_count(z, r, h) as f64)
         .collect();
-    with_scratch(Scratch::Image, 10 * n, |buf| {
-        let (p3, rest) = buf.split_at_mut(3 * n);
-        let (s3, rest) = rest.split_at_mut(3 * n);
-        let (ab, sab) = rest.split_at_mut(2 * n);
-        // Planes (1, p − c, (p − c)²), 0 where there is no fluid.
-        p3.par_chunks_mut(3 * w)
-            .zip(input.par_chunks(w))
-            .for_each(|(o, row)| {
-                let (m, rest) = o.split_at_mut(w);
+    with_scratch(Scratch::Image, 2 * n, |ab| {
+        // Stage 1: masked sums of (1, p − c, (p − c)²) → (a, b) rows (eq. 6–7).
+        box_rows::<3, f64>(
+            w,
+            h,
+            r,
+            |z, planes| {
+                let row = &input[z * w..(z + 1) * w];
+                let (m, rest) = planes.split_at_mut(w);
                 let (p, pp) = rest.split_at_mut(w);
                 for x in 0..w {
                     let (mx, v) = if fluid(row[x]) {
@@ -85,26 +85,27 @@ pub fn guided_filter<T: Real>(
                     p[x] = v;
                     pp[x] = v * v;
                 }
-            });
-        box_sum_planes::<3>(w, h, r, p3, s3);
-        // Eq. 6–7 per pixel.
-        ab.par_chunks_mut(2 * w)
-            .zip(s3.par_chunks(3 * w))
-            .for_each(|(o, s)| {
+            },
+            |_, s, o| {
                 let (a, b) = o.split_at_mut(w);
                 for x in 0..w {
                     let (ak, bk) = coefficients(s[x], s[w + x], s[2 * w + x], eps);
                     a[x] = ak;
                     b[x] = bk;
                 }
-            });
-        box_sum_planes::<2>(w, h, r, ab, sab);
-        // Eq. 8 per pixel.
-        out.par_chunks_mut(w)
-            .zip(input.par_chunks(w))
-            .zip(sab.par_chunks(2 * w))
-            .enumerate()
-            .for_each(|(z, ((o, row), s))| {
+            },
+            ab,
+            2 * w,
+        );
+        // Stage 2: window means of (a, b), then eq. 8.
+        let ab = &*ab;
+        box_rows::<2, T>(
+            w,
+            h,
+            r,
+            |z, planes| planes.copy_from_slice(&ab[2 * z * w..2 * (z + 1) * w]),
+            |z, s, o| {
+                let row = &input[z * w..(z + 1) * w];
                 for x in 0..w {
                     let p = row[x];
                     o[x] = if fluid(p) {
@@ -114,7 +115,10 @@ pub fn guided_filter<T: Real>(
                         T::from_f64(EMPTY as f64)
                     };
                 }
-            });
+            },
+            out,
+            w,
+        );
     });
     Ok(())
 }

@@ -31,6 +31,9 @@ pub enum BenchWhat {
         eps: f32,
         #[arg(long, default_value_t = 50)]
         repeat: u32,
+        /// Time on this 2-D float32 `.npy` image instead of the built-in depth-like one.
+        #[arg(long)]
+        input: Option<std::path::PathBuf>,
     },
     /// Time one layer's analysis (filter at three scales, features, regression).
     Analysis {
@@ -83,12 +86,23 @@ pub fn median(mut v: Vec<f64>) -> f64 {
 
 pub fn main(a: BenchArgs) -> Result<()> {
     match a.what {
-        Some(BenchWhat::Filter { width, height, radius, eps, repeat }) => {
+        Some(BenchWhat::Filter { mut width, mut height, radius, eps, repeat, input }) => {
+            let img = match input {
+                Some(p) => {
+                    let a = crate::io::read_npy(&p)?;
+                    let s = a.shape().to_vec();
+                    if s.len() != 2 {
+                        bail!("{}: expected a 2-D array, found shape {s:?}", p.display());
+                    }
+                    (height, width) = (s[0] as u32, s[1] as u32);
+                    a.to_f32()
+                }
+                None => depth_like(Dims::new(width, height), 1),
+            };
             if width == 0 || height == 0 || radius == 0 || repeat == 0 {
                 bail!("--width, --height, --radius and --repeat must be at least 1");
             }
             let dims = Dims::new(width, height);
-            let img = depth_like(dims, 1);
             let mut out = vec![0.0f32; dims.len()];
             let mut times = Vec::with_capacity(repeat as usize);
             match a.backend {
