@@ -179,3 +179,81 @@ mod tests {
         assert_eq!(v, Vec3::X);
     }
 }
+
+/// Closed forms the force laws are checked against (issue 4).
+#[cfg(test)]
+mod closed_form_tests {
+    use super::*;
+
+    const G: Vec3 = Vec3::new(0.0, -9.81, 0.0);
+
+    #[test]
+    fn bubble_in_still_fluid_follows_the_analytic_rise_to_terminal_velocity() {
+        // dv/dt = −k_b·g − c_d·v from rest: v(t) = v_∞·(1 − e^{−c_d·t}), v_∞ = −k_b·g/c_d.
+        let (kb, cd, dt) = (0.5, 8.0, 0.01);
+        let v_inf = G * (-kb / cd);
+        let mut v = Vec3::ZERO;
+        for n in 1..=200 {
+            v = bubble_velocity_exact(v, Vec3::ZERO, G, kb, cd, dt);
+            let t = n as f32 * dt;
+            let expect = v_inf * (1.0 - libm::expf(-cd * t));
+            assert!((v - expect).length() < 1e-5, "step {n}: {v} vs {expect}");
+        }
+        assert!((v - v_inf).length() < 1e-5 * v_inf.length());
+        assert!(v.y > 0.0, "buoyancy points up");
+    }
+
+    #[test]
+    fn per_step_drag_reaches_its_fixed_point() {
+        // v = v + dt·(−k_b·g) + k_d·(v_f − v) has the fixed point v_f − k_b·g·dt/k_d.
+        let (kb, kd, dt) = (0.5, 0.5, 0.01);
+        let vf = Vec3::new(0.3, 0.0, -0.2);
+        let mut v = Vec3::new(-1.0, 2.0, 0.0);
+        for _ in 0..100 {
+            v = bubble_velocity_step(v, vf, G, kb, kd, dt);
+        }
+        let fixed = vf - G * (kb * dt / kd);
+        assert!((v - fixed).length() < 1e-6, "{v} vs {fixed}");
+    }
+
+    #[test]
+    fn explicit_euler_diverges_just_past_cd_dt_2_and_the_exact_form_does_not() {
+        let vf = Vec3::new(1.0, 0.0, 0.0);
+        let (kb, dt) = (0.5, 0.01);
+        for (cdt, diverges) in [(1.9f32, false), (2.1, true), (10.0, true)] {
+            let cd = cdt / dt;
+            let v_inf = vf - G * (kb / cd);
+            let (mut ve, mut vx) = (Vec3::ZERO, Vec3::ZERO);
+            for _ in 0..400 {
+                ve = bubble_velocity_euler(ve, vf, G, kb, cd, dt);
+                vx = bubble_velocity_exact(vx, vf, G, kb, cd, dt);
+            }
+            assert!((vx - v_inf).length() < 1e-5, "exact, c_d·dt = {cdt}: {vx}");
+            // Overflow to ∞ and then NaN also counts as divergence.
+            let err = (ve - v_inf).length();
+            assert_eq!(
+                err.is_nan() || err > 1.0,
+                diverges,
+                "Euler, c_d·dt = {cdt}: error {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn foam_moves_exactly_with_a_uniform_flow() {
+        let vf = Vec3::new(0.25, -0.5, 0.125);
+        let (mut x, mut v) = (Vec3::new(1.0, 2.0, 3.0), Vec3::new(9.0, 9.0, 9.0));
+        for _ in 0..64 {
+            (x, v) = foam_step(x, vf, 0.03125);
+        }
+        assert_eq!(v, vf);
+        // Binary fractions: every step is exact.
+        assert_eq!(x, Vec3::new(1.0, 2.0, 3.0) + vf * 2.0);
+    }
+
+    #[test]
+    fn lifetime_is_speed_times_scale() {
+        assert_eq!(initial_lifetime(Vec3::new(3.0, 4.0, 0.0), 0.5), 2.5);
+        assert_eq!(initial_lifetime(Vec3::ZERO, 10.0), 0.0);
+    }
+}

@@ -1,1 +1,676 @@
-//! Seeding of diffuse particles (issue 4): placeholder, filled by the diffuse work.
+//! Seeding of diffuse particles at the projected-grid nodes (paper §5.1, §6.4; SPEC §2):
+//! the per-node, per-slot math every backend evaluates identically.
+//!
+//! ## The emission law
+//! Let `τ = √(d_p/|g|)` be the scene's time scale and `ρ(y) = clamp((y − y_min)/(1 − y_min),
+//! 0, 1)` the emission ramp of the criterion (0 up to `y_min`: still water, whose criterion
+//! is ≈ 0, emits nothing). Each node (pixel with fluid in its surface layer) has `n_seed`
+//! candidate slots per step. Slot k draws a depth `d_k` uniformly along the node's column,
+//! from the surface layer to the deepest fluid layer plus `column_pad·d_p` (so a single
+//! layer still has the thickness of a particle), evaluates `y_All(d_k)` by
+//! [`crate::level::interpolate_column`], and is accepted with probability
+//!
+//! `p_k = min(1, rate · e_c · ρ(y_All(d_k)) · (dt/τ) / n_seed)`
+//!
+//! where `rate` is the emission rate per node per unit τ at full criterion and `e_c` the
+//! emission scale of the class `c` the seed has at birth. One uniform `u_k` decides:
+//! accepted iff `u_k < p_k`. Hence at most `n_seed` seeds per node per step, and the
+//! expected number of class-c seeds of a node in one step is
+//!
+//! `E = rate · e_c · (dt/τ) · ⟨ρ⟩_column`   (⟨·⟩: mean along the column).
+//!
+//! **Step invariance.** E is proportional to dt, so over a fixed simulated time T the
+//! expected amount is `rate · e_c · ⟨ρ⟩ · T/τ` for any step size — as long as no `p_k`
+//! reaches 1, i.e. `dt ≤ n_seed·τ/(rate·max e_c)` ([`SeedParams::max_invariant_dt`]);
+//! saturated slots are counted so a caller sees when that bound is broken.
+//!
+//! **Scale invariance.** At equal dimensionless time `T̂ = T·√(|g|/L)`, `T/τ =
+//! T̂·√(L/d_p)`, and `L/d_p` is fixed when a scene is scaled with the same cell count
+//! (d_p and the pixels scale with L). So the same number of nodes emits the same amount.
+//!
+//! ## Position, velocity, lifetime
+//! * Position: uniform in the node's footprint (the pixel square in x, z) at depth `d_k`:
+//!   `y = camera_y − d_k` (the camera looks down −y).
+//! * Velocity `v_dp = v_f + v_random`: `v_f` interpolated along the column like `y_All`
+//!   from the layers' velocity images; `v_random` uniform in the cube `[−j, j]³` with
+//!   `j = jitter·√(|g|·d_p)`, so it scales with the scene's speeds (Froude scaling).
+//! * Lifetime `t_life = |v_f| · L_c/|g|` with `L_c` the dimensionless lifetime scale of the
+//!   class at birth ([`crate::diffuse::initial_lifetime`] with scale `L_c/|g|`). In scene
+//!   units `t_life/τ = L_c·|v_f|/√(|g|·d_p)`: a dimensionless speed times a dimensionless
+//!   scale, so lifetimes scale like every other time. `L_c ≈ 9.81` reproduces the paper's
+//!   literal `t_life = |v_f|` (SI units, g = 9.81).
+//!
+//! ## Random numbers
+//! Every draw is [`crate::rng::uniform`] of the counter `(seed, step, node, slot·8 + k)`
+//! with `k` = [`draw`]`::*`, so any backend and any thread count draws the same numbers.
+
+use crate::diffuse::{initial_lifetime, Class};
+use crate::error::CoreError;
+use crate::image::{is_fluid, Dims};
+use crate::level::{interpolate_column, MAX_LAYERS};
+use crate::math::clamp01;
+use crate::particles::DiffuseParticle;
+use crate::rng::{uniform, Counter};
+use glam::Vec3;
+
+/// The scene's time scale `τ = √(d_p/|g|)`.
+#[inline]
+pub fn time_scale(particle_diameter: f32, g: f32) -> f32 {
+    libm::sqrtf(particle_diameter / g)
+}
+
+/// The scene's speed scale `√(|g|·d_p)` (= d_p/τ).
+#[inline]
+pub fn speed_scale(particle_diameter: f32, g: f32) -> f32 {
+    libm::sqrtf(g * particle_diameter)
+}
+
+/// The emission ramp `ρ(y) = clamp((y − y_min)/(1 − y_min), 0, 1)`; 0 for NaN.
+#[inline]
+pub fn emission_ramp(y: f32, y_min: f32) -> f32 {
+    clamp01((y - y_min) / (1.0 - y_min))
+}
+
+/// Which draw of a slot a counter index names: `index = slot·SLOT_STRIDE + k`.
+pub mod draw {
+    /// Counter indices per slot.
+    pub const SLOT_STRIDE: u32 = 8;
+    /// The acceptance uniform u.
+    pub const ACCEPT: u32 = 0;
+    /// Depth along the column.
+    pub const DEPTH: u32 = 1;
+    /// x within the footprint.
+    pub const FOOT_X: u32 = 2;
+    /// z within the footprint.
+    pub const FOOT_Z: u32 = 3;
+    /// First of three components of v_random.
+    pub const JITTER: u32 = 4;
+}
+
+/// The counter of draw `k` of slot `slot` at `node` in step `step`.
+#[inline]
+pub fn slot_counter(seed: u32, step: u32, node: u32, slot: u32, k: u32) -> Counter {
+    Counter {
+        seed,
+        frame: step,
+        node,
+        index: slot.wrapping_mul(draw::SLOT_STRIDE).wrapping_add(k),
+    }
+}
+
+/// The orthographic camera's pixel grid in the world: pixel (i, j) covers
+/// `x ∈ [origin_x + i·s, origin_x + (i+1)·s)`, `z ∈ [origin_z + j·s, origin_z + (j+1)·s)`
+/// (`s` = pixel size), and a depth `d` (world units, distance below the camera plane) is
+/// the height `y = camera_y − d`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProjectedGrid {
+    /// Pixels (nodes) per row and rows.
+    pub dims: Dims,
+    /// World x of the left edge of column 0.
+    pub origin_x: f32,
+    /// World z of the edge of row 0.
+    pub origin_z: f32,
+    /// Pixel side, world units.
+    pub pixel_size: f32,
+    /// World height of the camera plane.
+    pub camera_y: f32,
+}
+
+impl ProjectedGrid {
+    /// Finite values and a positive pixel size.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        if !(self.pixel_size.is_finite() && self.pixel_size > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "pixel_size",
+                value: self.pixel_size as f64,
+            });
+        }
+        for (name, v) in [
+            ("origin_x", self.origin_x),
+            ("origin_z", self.origin_z),
+            ("camera_y", self.camera_y),
+        ] {
+            if !v.is_finite() {
+                return Err(CoreError::InvalidParameter {
+                    name,
+                    value: v as f64,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The seeding controls, all in scene units (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeedParams {
+    /// Candidate slots per node per step (the paper's `n_seed`).
+    pub n_seed: u32,
+    /// Expected seeds per node per unit τ at full criterion and emission scale 1.
+    pub rate: f32,
+    /// Criterion below which nothing is emitted, in [0, 1).
+    pub y_min: f32,
+    /// Emission scale `e_c` per class, indexed by the class code (spray, foam, bubble).
+    pub emission_scale: [f32; 3],
+    /// Lifetime scale `L_c` per class (dimensionless; `t_life = L_c·|v_f|/|g|`).
+    pub lifetime_scale: [f32; 3],
+    /// Extra depth below the deepest layer, in particle diameters.
+    pub column_pad: f32,
+    /// Half-width of the v_random cube, in units of `√(|g|·d_p)`.
+    pub jitter: f32,
+}
+
+impl Default for SeedParams {
+    fn default() -> Self {
+        Self {
+            n_seed: 4,
+            rate: 2.0,
+            y_min: 0.1,
+            emission_scale: [1.0; 3],
+            lifetime_scale: [10.0; 3],
+            column_pad: 0.5,
+            jitter: 0.25,
+        }
+    }
+}
+
+impl SeedParams {
+    /// Finite, non-negative controls and `y_min ∈ [0, 1)`.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let nonneg = |name: &'static str, v: f32| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter {
+                    name,
+                    value: v as f64,
+                })
+            }
+        };
+        nonneg("rate", self.rate)?;
+        nonneg("column_pad", self.column_pad)?;
+        nonneg("jitter", self.jitter)?;
+        for &e in &self.emission_scale {
+            nonneg("emission_scale", e)?;
+        }
+        for &l in &self.lifetime_scale {
+            nonneg("lifetime_scale", l)?;
+        }
+        if !(self.y_min.is_finite() && (0.0..1.0).contains(&self.y_min)) {
+            return Err(CoreError::InvalidParameter {
+                name: "y_min",
+                value: self.y_min as f64,
+            });
+        }
+        Ok(())
+    }
+
+    /// The largest emission scale.
+    pub fn max_emission_scale(&self) -> f32 {
+        self.emission_scale.iter().fold(0.0f32, |a, &b| a.max(b))
+    }
+
+    /// The longest step for which no slot saturates (`p_k < 1` everywhere), so that the
+    /// emitted amount is exactly proportional to dt: `n_seed·τ/(rate·max e_c)` (∞ without
+    /// emission).
+    pub fn max_invariant_dt(&self, particle_diameter: f32, g: f32) -> f32 {
+        let r = self.rate * self.max_emission_scale();
+        if r > 0.0 {
+            self.n_seed as f32 * time_scale(particle_diameter, g) / r
+        } else {
+            f32::INFINITY
+        }
+    }
+}
+
+/// Everything the seeding kernel needs for one step, in world units (a GPU uniform block).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeedContext {
+    /// The run's seed.
+    pub seed: u32,
+    /// The step number (the counter's frame word).
+    pub step: u32,
+    /// The projected grid.
+    pub grid: ProjectedGrid,
+    /// Slots per node.
+    pub n_seed: u32,
+    /// `rate·(dt/τ)/n_seed`: a slot's acceptance probability per unit ramp and class scale.
+    pub p_unit: f32,
+    /// The ramp's threshold.
+    pub y_min: f32,
+    /// `e_c` per class code.
+    pub emission_scale: [f32; 3],
+    /// `max e_c`: candidates with `u ≥ p_unit·ρ·max e_c` are rejected before classification.
+    pub max_emission_scale: f32,
+    /// `L_c/|g|` per class code, s²/m.
+    pub lifetime_per_speed: [f32; 3],
+    /// `column_pad·d_p`, world units.
+    pub pad: f32,
+    /// `jitter·√(|g|·d_p)`, world units per second.
+    pub jitter: f32,
+}
+
+impl SeedContext {
+    /// The context of step `step` of length `dt` (seconds, finite, ≥ 0) for a scene with
+    /// particle diameter `d_p` and gravity magnitude `g`.
+    pub fn new(
+        params: &SeedParams,
+        grid: &ProjectedGrid,
+        particle_diameter: f32,
+        g: f32,
+        seed: u32,
+        step: u32,
+        dt: f32,
+    ) -> Result<Self, CoreError> {
+        params.validate()?;
+        grid.validate()?;
+        if !(particle_diameter.is_finite() && particle_diameter > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "particle_diameter",
+                value: particle_diameter as f64,
+            });
+        }
+        if !(g.is_finite() && g > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "gravity",
+                value: g as f64,
+            });
+        }
+        if !(dt.is_finite() && dt >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "dt",
+                value: dt as f64,
+            });
+        }
+        let tau = time_scale(particle_diameter, g);
+        let p_unit = if params.n_seed == 0 {
+            0.0
+        } else {
+            params.rate * (dt / tau) / params.n_seed as f32
+        };
+        let l = params.lifetime_scale;
+        Ok(Self {
+            seed,
+            step,
+            grid: *grid,
+            n_seed: params.n_seed,
+            p_unit,
+            y_min: params.y_min,
+            emission_scale: params.emission_scale,
+            max_emission_scale: params.max_emission_scale(),
+            lifetime_per_speed: [l[0] / g, l[1] / g, l[2] / g],
+            pad: params.column_pad * particle_diameter,
+            jitter: params.jitter * speed_scale(particle_diameter, g),
+        })
+    }
+}
+
+/// One layer as the seeding stage reads it: world-unit depth per pixel (non-finite, or at
+/// least [`crate::image::EMPTY_THRESHOLD`], where the layer has no fluid), velocity with 3
+/// floats per pixel, and the final criterion y of the layer per pixel.
+#[derive(Debug)]
+pub struct SeedLayer<'a, B: ?Sized> {
+    /// Depth below the camera plane, world units.
+    pub depth_world: &'a B,
+    /// Velocity, 3 floats per pixel, world units per second.
+    pub velocity: &'a B,
+    /// The layer's criterion y ∈ [0, 1].
+    pub y: &'a B,
+}
+
+// Manual impls: derives would demand `B: Clone`, which `[f32]` is not.
+impl<B: ?Sized> Clone for SeedLayer<'_, B> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<B: ?Sized> Copy for SeedLayer<'_, B> {}
+
+/// A layer on host slices (what `DiffuseSystem::step` takes).
+pub type LayerView<'a> = SeedLayer<'a, [f32]>;
+
+/// Checks one layer's lengths against `n` pixels.
+pub fn check_layer(l: &LayerView<'_>, n: usize) -> Result<(), CoreError> {
+    crate::error::check_len("layer depth_world", n, l.depth_world.len())?;
+    crate::error::check_len("layer velocity", 3 * n, l.velocity.len())?;
+    crate::error::check_len("layer y", n, l.y.len())
+}
+
+/// [`Column::may_emit`] read straight from the layers (depth and y only): the cheap test
+/// that lets a backend skip a still-water node before gathering its column.
+#[inline]
+pub fn column_may_emit(node: usize, layers: &[LayerView<'_>], y_min: f32) -> bool {
+    for l in layers.iter().take(MAX_LAYERS) {
+        let (Some(&d), Some(&y)) = (l.depth_world.get(node), l.y.get(node)) else {
+            return false;
+        };
+        if !is_fluid(d) || l.velocity.len() < 3 * node + 3 {
+            return false;
+        }
+        if y.is_finite() && clamp01(y) > y_min {
+            return true;
+        }
+    }
+    false
+}
+
+/// One node's column: the layers that hold fluid there, from the surface down.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Column {
+    /// World depth per layer.
+    pub depth: [f32; MAX_LAYERS],
+    /// Criterion per layer (non-finite read as 0, clamped to [0, 1]).
+    pub y: [f32; MAX_LAYERS],
+    /// Velocity per layer (non-finite read as 0).
+    pub velocity: [Vec3; MAX_LAYERS],
+    /// Consecutive layers with fluid from the surface (0: the node emits nothing).
+    pub layers: usize,
+}
+
+impl Column {
+    /// Gathers pixel `node` of up to [`MAX_LAYERS`] layers (lengths checked by the caller
+    /// with [`check_layer`]; a short layer ends the column).
+    pub fn gather(node: usize, layers: &[LayerView<'_>]) -> Self {
+        let mut c = Column {
+            depth: [0.0; MAX_LAYERS],
+            y: [0.0; MAX_LAYERS],
+            velocity: [Vec3::ZERO; MAX_LAYERS],
+            layers: 0,
+        };
+        for l in layers.iter().take(MAX_LAYERS) {
+            let (Some(&d), Some(&y), Some(v)) = (
+                l.depth_world.get(node),
+                l.y.get(node),
+                l.velocity.get(3 * node..3 * node + 3),
+            ) else {
+                break;
+            };
+            if !is_fluid(d) {
+                break;
+            }
+            let k = c.layers;
+            c.depth[k] = d;
+            c.y[k] = if y.is_finite() { clamp01(y) } else { 0.0 };
+            let v = Vec3::new(v[0], v[1], v[2]);
+            c.velocity[k] = if v.is_finite() { v } else { Vec3::ZERO };
+            c.layers += 1;
+        }
+        c
+    }
+
+    /// True if some layer's criterion exceeds `y_min`. Otherwise the interpolated
+    /// criterion is at most `y_min` everywhere along the column (linear interpolation
+    /// stays between its ends), so no slot can be accepted and the node can be skipped.
+    #[inline]
+    pub fn may_emit(&self, y_min: f32) -> bool {
+        self.y[..self.layers].iter().any(|&y| y > y_min)
+    }
+
+    /// The interpolation of the layers' values at depth `d` by the rule of
+    /// [`interpolate_column`]: `(i0, i1, t)` with value `(1 − t)·a[i0] + t·a[i1]`.
+    /// Requires `layers ≥ 1`.
+    #[inline]
+    pub fn lerp_weights(&self, d: f32) -> (usize, usize, f32) {
+        let n = self.layers;
+        if d <= self.depth[0] {
+            return (0, 0, 0.0);
+        }
+        for l in 1..n {
+            if d <= self.depth[l] {
+                let span = self.depth[l] - self.depth[l - 1];
+                let t = if span > 0.0 {
+                    (d - self.depth[l - 1]) / span
+                } else {
+                    1.0
+                };
+                return (l - 1, l, t.clamp(0.0, 1.0));
+            }
+        }
+        (n - 1, n - 1, 0.0)
+    }
+
+    /// The fluid velocity at depth `d`, interpolated like `y_All`.
+    #[inline]
+    pub fn velocity_at(&self, d: f32) -> Vec3 {
+        let (a, b, t) = self.lerp_weights(d);
+        self.velocity[a] + (self.velocity[b] - self.velocity[a]) * t
+    }
+
+    /// `y_All` at depth `d` ([`interpolate_column`]).
+    #[inline]
+    pub fn y_at(&self, d: f32) -> f32 {
+        interpolate_column(d, &self.depth[..self.layers], &self.y[..self.layers])
+    }
+}
+
+/// A slot that passed the cheap acceptance test against the largest emission scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// Position in the world.
+    pub position: Vec3,
+    /// Initial velocity `v_f + v_random`.
+    pub velocity: Vec3,
+    /// The fluid velocity `v_f` (the lifetime's speed).
+    pub fluid_velocity: Vec3,
+    /// The acceptance uniform.
+    pub u: f32,
+    /// `p_unit·ρ(y_All(d))`: the acceptance probability per unit class scale (unclamped).
+    pub p: f32,
+}
+
+impl Candidate {
+    /// Accepted for a seed of emission scale `e`: `u < p·e` (eq. of the module docs; `u <
+    /// 1` always, so `p·e ≥ 1` accepts surely — the `min(1, ·)`).
+    #[inline]
+    pub fn accepts(&self, e: f32) -> bool {
+        self.u < self.p * e
+    }
+}
+
+/// Slot `slot` of node `node` (flat pixel index): the depth and acceptance draws, and for a
+/// slot that passes `u < p·max e_c` the position and velocity draws. `None` where the node
+/// has no fluid or the slot is rejected. Also returns whether the slot is saturated
+/// (`p·max e_c ≥ 1`).
+#[inline]
+pub fn seed_slot(
+    ctx: &SeedContext,
+    node: u32,
+    col: &Column,
+    slot: u32,
+) -> (Option<Candidate>, bool) {
+    if col.layers == 0 {
+        return (None, false);
+    }
+    let r = |k| uniform(slot_counter(ctx.seed, ctx.step, node, slot, k));
+    let u = r(draw::ACCEPT);
+    let top = col.depth[0];
+    let bottom = col.depth[col.layers - 1] + ctx.pad;
+    let d = top + (bottom - top) * r(draw::DEPTH);
+    let p = ctx.p_unit * emission_ramp(col.y_at(d), ctx.y_min);
+    let pm = p * ctx.max_emission_scale;
+    let saturated = pm >= 1.0;
+    if pm.is_nan() || u >= pm {
+        return (None, saturated);
+    }
+    let w = ctx.grid.dims.width.max(1);
+    let (i, j) = ((node % w) as f32, (node / w) as f32);
+    let s = ctx.grid.pixel_size;
+    let position = Vec3::new(
+        ctx.grid.origin_x + (i + r(draw::FOOT_X)) * s,
+        ctx.grid.camera_y - d,
+        ctx.grid.origin_z + (j + r(draw::FOOT_Z)) * s,
+    );
+    let v_f = col.velocity_at(d);
+    let jit = |k| ctx.jitter * (2.0 * r(draw::JITTER + k) - 1.0);
+    let velocity = v_f + Vec3::new(jit(0), jit(1), jit(2)); // v_dp = v_f + v_random (§5.1)
+    (
+        Some(Candidate {
+            position,
+            velocity,
+            fluid_velocity: v_f,
+            u,
+            p,
+        }),
+        saturated,
+    )
+}
+
+/// The seed a candidate accepted as class `class` becomes: `t_life = |v_f|·L_c/|g|`
+/// (paper §5.1).
+#[inline]
+pub fn seed_particle(c: &Candidate, class: Class, ctx: &SeedContext) -> DiffuseParticle {
+    let life = initial_lifetime(c.fluid_velocity, ctx.lifetime_per_speed[class as usize]);
+    DiffuseParticle::new(c.position, c.velocity, life, class)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::EMPTY;
+
+    fn grid(w: u32, h: u32) -> ProjectedGrid {
+        ProjectedGrid {
+            dims: Dims::new(w, h),
+            origin_x: 0.0,
+            origin_z: 0.0,
+            pixel_size: 0.01,
+            camera_y: 1.0,
+        }
+    }
+
+    fn column(depth: &[f32], y: &[f32]) -> Column {
+        let v: [f32; 3 * MAX_LAYERS] = core::array::from_fn(|i| (i / 3) as f32);
+        let mut layers: [LayerView<'_>; MAX_LAYERS] = [LayerView {
+            depth_world: &[],
+            velocity: &[],
+            y: &[],
+        }; MAX_LAYERS];
+        for k in 0..depth.len() {
+            layers[k] = LayerView {
+                depth_world: &depth[k..k + 1],
+                velocity: &v[3 * k..3 * k + 3],
+                y: &y[k..k + 1],
+            };
+        }
+        Column::gather(0, &layers[..depth.len()])
+    }
+
+    #[test]
+    fn ramp_is_zero_up_to_the_threshold_and_one_at_full_criterion() {
+        assert_eq!(emission_ramp(0.0, 0.1), 0.0);
+        assert_eq!(emission_ramp(0.1, 0.1), 0.0);
+        assert_eq!(emission_ramp(1.0, 0.1), 1.0);
+        assert!((emission_ramp(0.55, 0.1) - 0.5).abs() < 1e-6);
+        assert_eq!(emission_ramp(f32::NAN, 0.1), 0.0);
+        assert_eq!(emission_ramp(0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn column_stops_at_the_first_empty_layer_and_lerps_like_interpolate_column() {
+        let c = column(&[0.1, 0.2, EMPTY, 0.4], &[1.0, 0.0, 0.5, 0.5]);
+        assert_eq!(c.layers, 2);
+        for &d in &[0.0, 0.1, 0.12, 0.15, 0.2, 0.3] {
+            let (a, b, t) = c.lerp_weights(d);
+            let y = c.y[a] + (c.y[b] - c.y[a]) * t;
+            assert!((y - c.y_at(d)).abs() < 1e-6, "{d}");
+        }
+        assert!((c.velocity_at(0.15) - Vec3::splat(0.5)).length() < 1e-6);
+        assert!(c.may_emit(0.5) && !column(&[0.1], &[0.05]).may_emit(0.1));
+        let (d, y, v) = ([0.1f32, 0.2, EMPTY], [0.0f32, 0.7, 0.9], [0.0f32; 3]);
+        let ls = |k: usize| LayerView {
+            depth_world: &d[k..k + 1],
+            velocity: &v,
+            y: &y[k..k + 1],
+        };
+        assert!(column_may_emit(0, &[ls(0), ls(1)], 0.5));
+        assert!(!column_may_emit(0, &[ls(0), ls(1)], 0.7));
+        assert!(
+            !column_may_emit(0, &[ls(0), ls(2)], 0.5),
+            "stops at the empty layer"
+        );
+        assert_eq!(column(&[EMPTY], &[1.0]).layers, 0);
+        let nan = column(&[0.1], &[f32::NAN]);
+        assert_eq!(nan.y[0], 0.0);
+    }
+
+    #[test]
+    fn zero_criterion_never_seeds() {
+        let p = SeedParams {
+            rate: 1.0e6, // every slot would saturate if the criterion were positive
+            ..SeedParams::default()
+        };
+        let ctx = SeedContext::new(&p, &grid(4, 4), 0.01, 9.81, 1, 0, 0.01).unwrap();
+        let c = column(&[0.1, 0.2], &[0.0, 0.0]);
+        for slot in 0..1000 {
+            assert_eq!(seed_slot(&ctx, 5, &c, slot).0, None);
+        }
+    }
+
+    #[test]
+    fn candidate_lies_in_the_footprint_and_the_column() {
+        let p = SeedParams {
+            rate: 1.0e6,
+            ..SeedParams::default()
+        };
+        let g = grid(4, 3);
+        let ctx = SeedContext::new(&p, &g, 0.01, 9.81, 3, 7, 0.01).unwrap();
+        let c = column(&[0.1, 0.3], &[1.0, 1.0]);
+        let node = 4 + 2; // pixel (2, 1) of a 4-wide grid
+        for slot in 0..200 {
+            let (cand, sat) = seed_slot(&ctx, node, &c, slot);
+            let cand = cand.expect("saturated slots always pass");
+            assert!(sat);
+            let x = cand.position;
+            assert!(
+                (0.02..=0.03).contains(&x.x) && (0.01..=0.02).contains(&x.z),
+                "{x}"
+            );
+            // depth ∈ [0.1, 0.3 + 0.5·d_p] → y ∈ [0.695, 0.9]
+            assert!((0.695 - 1e-6..=0.9 + 1e-6).contains(&x.y), "{x}");
+            let j = cand.velocity - cand.fluid_velocity;
+            assert!(j.abs().max_element() <= ctx.jitter, "{j}");
+        }
+    }
+
+    #[test]
+    fn context_scales_are_invariant_under_froude_scaling() {
+        // 4× the lengths and 2× the step: the same p_unit; lifetimes and jitter ×2.
+        let p = SeedParams::default();
+        let a = SeedContext::new(&p, &grid(2, 2), 0.01, 9.81, 0, 0, 0.002).unwrap();
+        let g4 = ProjectedGrid {
+            pixel_size: 0.04,
+            ..grid(2, 2)
+        };
+        let b = SeedContext::new(&p, &g4, 0.04, 9.81, 0, 0, 0.004).unwrap();
+        assert_eq!(a.p_unit, b.p_unit);
+        assert_eq!(2.0 * a.jitter, b.jitter);
+        assert_eq!(a.lifetime_per_speed, b.lifetime_per_speed);
+        let dt = p.max_invariant_dt(0.01, 9.81);
+        let c = SeedContext::new(&p, &grid(1, 1), 0.01, 9.81, 0, 0, dt).unwrap();
+        assert!((c.p_unit * c.max_emission_scale - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn parameters_are_validated() {
+        let bad = [
+            SeedParams {
+                y_min: 1.0,
+                ..SeedParams::default()
+            },
+            SeedParams {
+                rate: f32::NAN,
+                ..SeedParams::default()
+            },
+            SeedParams {
+                emission_scale: [1.0, -1.0, 1.0],
+                ..SeedParams::default()
+            },
+        ];
+        for p in bad {
+            assert!(SeedContext::new(&p, &grid(1, 1), 0.01, 9.81, 0, 0, 0.01).is_err());
+        }
+        let p = SeedParams::default();
+        assert!(SeedContext::new(&p, &grid(1, 1), 0.01, 9.81, 0, 0, -1.0).is_err());
+        assert!(SeedContext::new(&p, &grid(1, 1), 0.0, 9.81, 0, 0, 0.01).is_err());
+    }
+}

@@ -186,7 +186,6 @@ fn bench_analysis(
     repeat: u32,
     solver: &str,
 ) -> Result<()> {
-    use spindrift_core::analysis::Analyzer;
     use spindrift_core::{AnalysisParams, SceneScales, SolverKind};
     if width == 0 || height == 0 || repeat == 0 {
         bail!("--width, --height and --repeat must be at least 1");
@@ -201,35 +200,56 @@ fn bench_analysis(
     match b {
         BackendChoice::Cpu => {
             let be = spindrift_cpu::CpuBackend::new();
-            let mut an = Analyzer::new(&be, dims, 1, params, scales)?;
-            let mut scratch = vec![0.0f32; 4 * dims.len()];
-            let mut times = Vec::new();
-            let mut iters = Vec::new();
-            // Warm up long enough for the splash class to form (about 20 frames).
-            let warm = 30;
-            for k in 0..(repeat + warm) {
-                let (d, v) = &frames[(k % 8) as usize];
-                an.set_layer(&be, 0, d, Some(v), &mut scratch)?;
-                let t = Instant::now();
-                let rep = an.analyze_layer(&be, 0)?;
-                let dt = t.elapsed().as_secs_f64() * 1e6;
-                an.end_frame(&be)?;
-                if k >= warm {
-                    times.push(dt);
-                    iters.push(rep.reductions as f64);
-                }
-            }
-            println!("analysis {width}x{height} solver={solver} backend=cpu frames={repeat} median_reductions={}", median(iters));
-            println!("median_us={:.1}", median(times));
-            Ok(())
+            analysis_frames(&be, "cpu", dims, params, scales, &frames, repeat, solver)
         }
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
-                bail!("wgpu analysis bench: see the wgpu backend");
+                let be = spindrift_wgpu::WgpuBackend::new()?;
+                analysis_frames(&be, "wgpu", dims, params, scales, &frames, repeat, solver)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
         }
     }
+}
+
+/// Times `analyze_layer` over the repeated synthetic frames on one backend.
+#[allow(clippy::too_many_arguments)]
+fn analysis_frames<B: spindrift_core::traits::AnalysisBackend>(
+    be: &B,
+    name: &str,
+    dims: Dims,
+    params: spindrift_core::AnalysisParams,
+    scales: spindrift_core::SceneScales,
+    frames: &[(Vec<f32>, Vec<f32>)],
+    repeat: u32,
+    solver: &str,
+) -> Result<()>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
+    use spindrift_core::analysis::Analyzer;
+    let (width, height) = (dims.width, dims.height);
+    let mut an = Analyzer::new(be, dims, 1, params, scales)?;
+    let mut scratch = vec![0.0f32; 4 * dims.len()];
+    let mut times = Vec::new();
+    let mut iters = Vec::new();
+    // Warm up long enough for the splash class to form (about 20 frames).
+    let warm = 30;
+    for k in 0..(repeat + warm) {
+        let (d, v) = &frames[(k % 8) as usize];
+        an.set_layer(be, 0, d, Some(v), &mut scratch)?;
+        let t = Instant::now();
+        let rep = an.analyze_layer(be, 0)?;
+        let dt = t.elapsed().as_secs_f64() * 1e6;
+        an.end_frame(be)?;
+        if k >= warm {
+            times.push(dt);
+            iters.push(rep.reductions as f64);
+        }
+    }
+    println!("analysis {width}x{height} solver={solver} backend={name} frames={repeat} median_reductions={}", median(iters));
+    println!("median_us={:.1}", median(times));
+    Ok(())
 }

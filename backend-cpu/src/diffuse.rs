@@ -1,1 +1,0 @@
-//! Diffuse particles on the CPU (issue 4): placeholder.

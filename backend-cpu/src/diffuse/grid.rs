@@ -1,0 +1,673 @@
+//! The spatial hash of the fluid particles: a uniform grid ([`HashGridSpec`]) filled by a
+//! counting sort by cell, queried over the cells a sphere of the search radius touches.
+//!
+//! Why its own grid rather than the FLIP grid: the search wants cells sized to the
+//! classification radius and the FLIP cell size is chosen for the pressure solve; the
+//! diffuse stages need the particles themselves sorted by cell (the FLIP grid holds
+//! velocities on a MAC layout, not particle lists); and it keeps the diffuse system
+//! independent of the simulation's internals and the same on every backend (the GPU twin
+//! is a counting sort with atomics and a prefix sum).
+//!
+//! Determinism: [`counting_sort`] gives the unique stable order — cells ascending,
+//! particles of a cell in input order — however the work is split (per-chunk histograms,
+//! chunk-minor offsets), so every later sum over a neighbourhood runs in one fixed order
+//! whatever the thread count.
+
+use crate::CpuError;
+use glam::Vec3;
+use rayon::prelude::*;
+use spindrift_core::particles::{HashGridSpec, MAX_HASH_CELLS};
+use spindrift_core::CoreError;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+use wide::{f32x4 as fvec, CmpLt};
+
+/// Keys per chunk below which the sort does not split the work.
+const MIN_CHUNK: usize = 16_384;
+/// Upper bound on histogram entries (chunks × cells) of one sort.
+const MAX_HIST: usize = 1 << 25;
+
+/// Scratch of [`counting_sort`], reused between calls.
+#[derive(Debug, Default)]
+pub struct SortScratch {
+    hist: Vec<u32>,
+}
+
+impl Clone for SortScratch {
+    fn clone(&self) -> Self {
+        // Contents are dead between calls; keep the allocation.
+        Self {
+            hist: vec![0; self.hist.len()],
+        }
+    }
+}
+
+/// Clones a scratch vector of atomics (its values are dead between calls; the point is
+/// to keep the allocation).
+pub(crate) fn clone_atomics(v: &[AtomicU32]) -> Vec<AtomicU32> {
+    v.iter().map(|a| AtomicU32::new(a.load(Relaxed))).collect()
+}
+
+/// Stable counting sort of `keys` (each `< cells`): `start[c]..start[c + 1]` (length
+/// `cells + 1`) indexes `order`, which lists the keys' positions cell by cell, ascending
+/// within a cell. Parallel over chunks of keys; the result does not depend on the split.
+pub fn counting_sort(
+    keys: &[u32],
+    cells: usize,
+    start: &mut Vec<u32>,
+    order: &mut Vec<AtomicU32>,
+    scratch: &mut SortScratch,
+) {
+    let n = keys.len();
+    start.clear();
+    start.resize(cells + 1, 0);
+    order.resize_with(n, || AtomicU32::new(0));
+    if n == 0 {
+        return;
+    }
+    let chunks = (n / MIN_CHUNK)
+        .clamp(1, rayon::current_num_threads().max(1))
+        .min((MAX_HIST / cells.max(1)).max(1));
+    let chunk_len = n.div_ceil(chunks);
+    let chunks = n.div_ceil(chunk_len);
+    let hist = &mut scratch.hist;
+    hist.clear();
+    hist.resize(chunks * cells, 0);
+    // 1. Per-chunk histograms.
+    hist.par_chunks_mut(cells)
+        .zip(keys.par_chunks(chunk_len))
+        .for_each(|(h, ks)| {
+            for &k in ks {
+                h[k as usize] += 1;
+            }
+        });
+    // 2. Offsets, cell-major and chunk-minor: chunk p's particles of cell c follow those
+    //    of chunks < p, which hold the smaller indices.
+    let mut run = 0u32;
+    for c in 0..cells {
+        start[c] = run;
+        for p in 0..chunks {
+            let h = &mut hist[p * cells + c];
+            let t = *h;
+            *h = run;
+            run += t;
+        }
+    }
+    start[cells] = run;
+    // 3. Scatter, each chunk in index order into its own slots.
+    let order_ref: &[AtomicU32] = order;
+    hist.par_chunks_mut(cells)
+        .zip(keys.par_chunks(chunk_len))
+        .enumerate()
+        .for_each(|(p, (h, ks))| {
+            let base = p * chunk_len;
+            for (i, &k) in ks.iter().enumerate() {
+                let o = &mut h[k as usize];
+                order_ref[*o as usize].store((base + i) as u32, Relaxed);
+                *o += 1;
+            }
+        });
+}
+
+/// Lanes of the neighbour loops: each contiguous run of candidates is taken in blocks of
+/// `LANES` (the last one running into the +∞ padding, its extra lanes masked), candidate
+/// k of a block accumulated into lane k, and the lanes combined in order at the end — a
+/// fixed order (explicit SIMD, `wide::f32x4`: SSE2 on every x86-64) that does not depend
+/// on the thread count. Four lanes beat eight on SSE2: fewer register spills.
+pub const LANES: usize = 4;
+
+/// Fluid particles sorted by the cells of a uniform grid fitted to their bounding box.
+#[derive(Debug)]
+pub struct FluidGrid {
+    spec: HashGridSpec,
+    /// The search radius, the smallest cell side; the grid doubles it while the box would
+    /// need more than [`MAX_HASH_CELLS`] cells.
+    base_cell: f32,
+    /// Bounding box of the finite fluid positions: every neighbour of a query lies in it.
+    bounds: (Vec3, Vec3),
+    /// `spec.cell.recip()`, the form every cell lookup uses.
+    inv_cell: Vec3,
+    /// `start[c]..start[c + 1]`: the sorted particles of cell `c`.
+    start: Vec<u32>,
+    /// Sorted positions, one array per axis.
+    pos: [Vec<f32>; 3],
+    /// Sorted velocities, one array per axis.
+    vel: [Vec<f32>; 3],
+    keys: Vec<u32>,
+    order: Vec<AtomicU32>,
+    scratch: SortScratch,
+}
+
+impl Clone for FluidGrid {
+    fn clone(&self) -> Self {
+        Self {
+            spec: self.spec,
+            base_cell: self.base_cell,
+            bounds: self.bounds,
+            inv_cell: self.inv_cell,
+            start: self.start.clone(),
+            pos: self.pos.clone(),
+            vel: self.vel.clone(),
+            keys: self.keys.clone(),
+            order: clone_atomics(&self.order),
+            scratch: self.scratch.clone(),
+        }
+    }
+}
+
+/// Cells per radius along x. Rows of cells run along x and are contiguous in the sorted
+/// arrays, so finer cells in x cost no extra ranges but let each row's run be trimmed to
+/// the ball's chord (about a third fewer candidates than 3×3×3 cubes of side r).
+pub const X_SPLIT: f32 = 2.0;
+
+/// The grid of cells `(h/X_SPLIT, h, h)`, `h` = `cell` doubled while needed, over the
+/// box `[lo, hi]`.
+fn fitted_spec(lo: Vec3, hi: Vec3, cell: f32) -> HashGridSpec {
+    let mut h = cell;
+    loop {
+        let side = Vec3::new(h / X_SPLIT, h, h);
+        let ext = (hi - lo) / side;
+        // floor + 1 cells: the upper corner itself falls inside.
+        let d = |e: f32| (e.max(0.0).floor() as u64 + 1).min(1 << 40);
+        let (nx, ny, nz) = (d(ext.x), d(ext.y), d(ext.z));
+        let total = nx.saturating_mul(ny).saturating_mul(nz);
+        if total <= MAX_HASH_CELLS as u64 {
+            return HashGridSpec {
+                origin: lo,
+                cell: side,
+                dims: [nx as u32, ny as u32, nz as u32],
+            };
+        }
+        h *= 2.0;
+    }
+}
+
+impl FluidGrid {
+    /// An empty grid for searches of radius `radius` (world units, finite and positive).
+    pub fn new(radius: f32) -> Result<Self, CpuError> {
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "classify_radius",
+                value: radius as f64,
+            }
+            .into());
+        }
+        // A hair above r: rounding of the cell coordinates can then never put two points
+        // closer than r more than one cell apart (the hash is a conservative filter; the
+        // distance test decides).
+        let base_cell = radius * (1.0 + SLACK);
+        let spec = fitted_spec(Vec3::ZERO, Vec3::ZERO, base_cell);
+        Ok(Self {
+            spec,
+            base_cell,
+            bounds: (Vec3::ZERO, Vec3::ZERO),
+            inv_cell: spec.cell.recip(),
+            start: vec![0; 2],
+            pos: Default::default(),
+            vel: Default::default(),
+            keys: Vec::new(),
+            order: Vec::new(),
+            scratch: SortScratch::default(),
+        })
+    }
+
+    /// The current grid (fitted to the last [`Self::build`]'s particles).
+    pub fn spec(&self) -> &HashGridSpec {
+        &self.spec
+    }
+
+    /// The cell of `p` in the current grid, as the binning computes it.
+    #[inline]
+    pub fn cell_of(&self, p: Vec3) -> usize {
+        self.spec.index(self.spec.coords_inv(p, self.inv_cell))
+    }
+
+    /// Number of binned fluid particles.
+    pub fn len(&self) -> usize {
+        self.pos[0].len().saturating_sub(LANES)
+    }
+
+    /// True when no fluid particle is binned.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Bins `n` fluid particles given by their position and velocity. Non-finite
+    /// velocities read as 0 (a NaN must not poison the neighbours' kernel sums);
+    /// non-finite positions stay out of the bounding box, land in a border cell and are
+    /// never within any radius.
+    pub fn build<P, V>(&mut self, n: usize, pos: P, vel: V) -> Result<(), CpuError>
+    where
+        P: Fn(usize) -> Vec3 + Sync,
+        V: Fn(usize) -> Vec3 + Sync,
+    {
+        if n >= u32::MAX as usize {
+            return Err(CoreError::Capacity {
+                what: "fluid particles",
+                capacity: u32::MAX as usize - 1,
+            }
+            .into());
+        }
+        let inf = Vec3::splat(f32::INFINITY);
+        let (lo, hi) = (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(&pos)
+            .filter(|p| p.is_finite())
+            .fold(|| (inf, -inf), |(a, b), p| (a.min(p), b.max(p)))
+            .reduce(|| (inf, -inf), |(a, b), (c, d)| (a.min(c), b.max(d)));
+        let (lo, hi) = if lo.cmple(hi).all() {
+            (lo, hi)
+        } else {
+            (Vec3::ZERO, Vec3::ZERO)
+        };
+        self.bounds = (lo, hi);
+        self.spec = fitted_spec(lo, hi, self.base_cell);
+        self.inv_cell = self.spec.cell.recip();
+        let (spec, inv) = (self.spec, self.inv_cell);
+        (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| spec.index(spec.coords_inv(pos(i), inv)) as u32)
+            .collect_into_vec(&mut self.keys);
+        counting_sort(
+            &self.keys,
+            spec.len(),
+            &mut self.start,
+            &mut self.order,
+            &mut self.scratch,
+        );
+        let order: &[AtomicU32] = &self.order;
+        let [px, py, pz] = &mut self.pos;
+        let [vx, vy, vz] = &mut self.vel;
+        for a in [&mut *px, &mut *py, &mut *pz, &mut *vx, &mut *vy, &mut *vz] {
+            a.resize(n, 0.0);
+        }
+        // LANES entries of padding, at +∞ (never within a radius), so a block may run past
+        // a range's end and past the last particle.
+        (
+            &mut *px, &mut *py, &mut *pz, &mut *vx, &mut *vy, &mut *vz, order,
+        )
+            .into_par_iter()
+            .with_min_len(4096)
+            .for_each(|(x, y, z, u, v, w, i)| {
+                let i = i.load(Relaxed) as usize;
+                let p = pos(i);
+                let q = vel(i);
+                let q = if q.is_finite() { q } else { Vec3::ZERO };
+                (*x, *y, *z, *u, *v, *w) = (p.x, p.y, p.z, q.x, q.y, q.z);
+            });
+        for a in [px, py, pz] {
+            a.resize(n + LANES, f32::INFINITY);
+        }
+        for a in [vx, vy, vz] {
+            a.resize(n + LANES, 0.0);
+        }
+        Ok(())
+    }
+
+    /// Calls `f` with the sorted-index ranges of the cells a ball of radius `r` around
+    /// `p` can touch (cells are at least `r` in y and z, `r/X_SPLIT` in x): per (y, z) row
+    /// of the 3×3 around `p`, the contiguous run of cells its chord spans in x; rows the
+    /// ball misses are skipped. Nothing for a ball that misses the fluid's bounding box
+    /// (also for NaN). A point outside the grid gets whole rows (its clamped cells may hold
+    /// particles beyond the cells' own boxes).
+    #[inline]
+    fn for_each_range(&self, p: Vec3, r: f32, mut f: impl FnMut(usize, usize)) {
+        let (lo, hi) = self.bounds;
+        let near = p.cmpge(lo - r).all() && p.cmple(hi + r).all();
+        if self.is_empty() || !near {
+            return;
+        }
+        let s = &self.spec;
+        let h = s.cell;
+        let [nx, ny, nz] = s.dims;
+        let [cx, cy, cz] = s.coords_inv(p, self.inv_cell);
+        let q = p - s.origin;
+        let size = Vec3::new(nx as f32, ny as f32, nz as f32) * h;
+        let inside = q.cmpge(Vec3::ZERO).all() && q.cmplt(size).all();
+        let r2 = r * r;
+        // Squared distance from v to the slab of cell c along an axis of cell side hc
+        // (plain comparisons: the inputs are finite here).
+        let gap2 = |v: f32, c: u32, hc: f32| {
+            let lo = c as f32 * hc;
+            let g = if v < lo {
+                lo - v
+            } else if v > lo + hc {
+                v - (lo + hc)
+            } else {
+                0.0
+            };
+            g * g
+        };
+        let (y0, y1) = (cy.saturating_sub(1), (cy + 1).min(ny - 1));
+        let (z0, z1) = (cz.saturating_sub(1), (cz + 1).min(nz - 1));
+        let mut gy = [0.0f32; 3];
+        for (k, y) in (y0..=y1).enumerate() {
+            gy[k] = gap2(q.y, y, h.y);
+        }
+        let inv_hx = 1.0 / h.x;
+        let top = nx as i32 - 1;
+        // Truncation toward zero, then the clamp: the floor for everything the clamp keeps.
+        let xcell = |v: f32| ((v * inv_hx) as i32).clamp(0, top) as usize;
+        let mx = if inside {
+            0
+        } else {
+            ((r * inv_hx) as u32 + 1).max(1)
+        };
+        let (wx0, wx1) = (
+            cx.saturating_sub(mx) as usize,
+            (cx + mx).min(nx - 1) as usize,
+        );
+        let (nxu, nyu) = (nx as usize, ny as usize);
+        for z in z0..=z1 {
+            let gz = gap2(q.z, z, h.z);
+            for (k, y) in (y0..=y1).enumerate() {
+                let (x0, x1) = if inside {
+                    let d2 = gy[k] + gz;
+                    if d2 >= r2 * (1.0 + SLACK) {
+                        continue;
+                    }
+                    let hx = (r2 - d2).max(0.0).sqrt() * (1.0 + SLACK) + r * SLACK;
+                    (xcell(q.x - hx), xcell(q.x + hx))
+                } else {
+                    (wx0, wx1)
+                };
+                let row = nxu * (y as usize + nyu * z as usize);
+                let (Some(&a), Some(&b)) = (self.start.get(row + x0), self.start.get(row + x1 + 1))
+                else {
+                    continue;
+                };
+                if a < b {
+                    f(a as usize, b as usize);
+                }
+            }
+        }
+    }
+
+    /// Number of fluid particles with `|x_f − p| < r`.
+    #[inline]
+    pub fn count(&self, p: Vec3, r: f32) -> u32 {
+        let r2 = r * r;
+        let [xs, ys, zs] = &self.pos;
+        let mut n = 0u32;
+        self.for_each_range(p, r, |a, b| {
+            // An integer sum: any order gives the same count, so let it vectorise.
+            n += xs[a..b]
+                .iter()
+                .zip(&ys[a..b])
+                .zip(&zs[a..b])
+                .map(|((x, y), z)| {
+                    let (dx, dy, dz) = (x - p.x, y - p.y, z - p.z);
+                    (dx * dx + dy * dy + dz * dz < r2) as u32
+                })
+                .sum::<u32>();
+        });
+        n
+    }
+
+    /// The neighbour count within `r` and the kernel sums `(Σ w·v, Σ w)` with
+    /// `spindrift_core::particles::kernel_weight` of support `r`, accumulated in the fixed
+    /// lane order of [`LANES`].
+    #[inline]
+    pub fn sample(&self, p: Vec3, r: f32) -> (u32, Vec3, f32) {
+        let [xs, ys, zs] = &self.pos;
+        let [us, vs, ws] = &self.vel;
+        let mut acc = Lanes::new(p, r * r);
+        self.for_each_range(p, r, |a, b| acc.add_range([xs, ys, zs], [us, vs, ws], a, b));
+        acc.total()
+    }
+
+    #[cfg(test)]
+    fn cell_members(&self, c: usize) -> Vec<u32> {
+        self.order[self.start[c] as usize..self.start[c + 1] as usize]
+            .iter()
+            .map(|a| a.load(Relaxed))
+            .collect()
+    }
+}
+
+/// Relative slack of the conservative parts of the search (cell side, row pruning, chord
+/// width), far above the rounding of the coordinates that feed them.
+const SLACK: f32 = 1e-4;
+
+/// `[0, 1, …, LANES − 1]` as floats.
+#[inline(always)]
+fn lane_index() -> fvec {
+    fvec::from([0.0, 1.0, 2.0, 3.0])
+}
+
+/// The lane accumulators of [`FluidGrid::sample`] ([`LANES`] lanes of `f32`; counts are
+/// exact in `f32` below 2²⁴).
+struct Lanes {
+    n: fvec,
+    w: fvec,
+    wv: [fvec; 3],
+    p: [fvec; 3],
+    r2: fvec,
+    inv_r2: fvec,
+}
+
+impl Lanes {
+    fn new(p: Vec3, r2: f32) -> Self {
+        Self {
+            n: fvec::ZERO,
+            w: fvec::ZERO,
+            wv: [fvec::ZERO; 3],
+            p: [fvec::splat(p.x), fvec::splat(p.y), fvec::splat(p.z)],
+            r2: fvec::splat(r2),
+            inv_r2: fvec::splat(1.0 / r2),
+        }
+    }
+
+    /// One block of candidates, candidate k into lane k, lanes at and after `valid`
+    /// masked out when `MASK`: `kernel_weight` branch-free — `t = (r² − d²)·(1/r²)`, which
+    /// is ≥ 0 wherever `d² < r²` (the difference of two floats in that order is positive),
+    /// cubed, and the weight exactly 0 outside the radius, for NaN and for the padding.
+    #[inline(always)]
+    fn block<const MASK: bool>(
+        &mut self,
+        x: [&[f32; LANES]; 3],
+        v: [&[f32; LANES]; 3],
+        valid: f32,
+    ) {
+        let d = [
+            fvec::from(*x[0]) - self.p[0],
+            fvec::from(*x[1]) - self.p[1],
+            fvec::from(*x[2]) - self.p[2],
+        ];
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let mut within = d2.cmp_lt(self.r2);
+        if MASK {
+            within &= lane_index().cmp_lt(fvec::splat(valid));
+        }
+        let t = (self.r2 - d2) * self.inv_r2;
+        // Masks are all-ones or all-zeros bit patterns: `&` selects without a blend.
+        let w = (t * t * t) & within;
+        self.n += fvec::ONE & within;
+        self.w += w;
+        for a in 0..3 {
+            self.wv[a] += w * fvec::from(*v[a]);
+        }
+    }
+
+    /// Candidates `a..b` of the padded arrays (at least `b + LANES − 1` long), in blocks of
+    /// `LANES` from `a`.
+    #[inline]
+    fn add_range(&mut self, x: [&[f32]; 3], v: [&[f32]; 3], a: usize, b: usize) {
+        // Whole blocks, the last running into the padding: slice once, then iterate exact
+        // chunks (no per-block bounds checks).
+        let end = a + (b - a).div_ceil(LANES) * LANES;
+        if x.iter().chain(&v).any(|s| s.len() < end) {
+            return; // unreachable: the arrays carry LANES of padding
+        }
+        let (x0, x1, x2) = (
+            x[0][a..end].chunks_exact(LANES),
+            x[1][a..end].chunks_exact(LANES),
+            x[2][a..end].chunks_exact(LANES),
+        );
+        let (v0, v1, v2) = (
+            v[0][a..end].chunks_exact(LANES),
+            v[1][a..end].chunks_exact(LANES),
+            v[2][a..end].chunks_exact(LANES),
+        );
+        let full = (b - a) / LANES;
+        let rest = ((b - a) % LANES) as f32;
+        let arr = |c: &[f32]| -> [f32; LANES] { c.try_into().unwrap_or([0.0; LANES]) };
+        let blocks = x0.zip(x1).zip(x2).zip(v0).zip(v1).zip(v2);
+        for (k, (((((c0, c1), c2), d0), d1), d2)) in blocks.enumerate() {
+            let (x, v) = (
+                [&arr(c0), &arr(c1), &arr(c2)],
+                [&arr(d0), &arr(d1), &arr(d2)],
+            );
+            if k < full {
+                self.block::<false>(x, v, 0.0);
+            } else {
+                self.block::<true>(x, v, rest);
+            }
+        }
+    }
+
+    /// Lanes combined in order 0, 1, ….
+    #[inline]
+    fn total(&self) -> (u32, Vec3, f32) {
+        let (n, w) = (self.n.to_array(), self.w.to_array());
+        let wv = [
+            self.wv[0].to_array(),
+            self.wv[1].to_array(),
+            self.wv[2].to_array(),
+        ];
+        let (mut tn, mut tw, mut twv) = (0.0f32, 0.0f32, Vec3::ZERO);
+        for k in 0..LANES {
+            tn += n[k];
+            tw += w[k];
+            twv += Vec3::new(wv[0][k], wv[1][k], wv[2][k]);
+        }
+        (tn as u32, twv, tw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use spindrift_core::particles::Aabb;
+    use spindrift_core::rng::{uniform, Counter};
+
+    fn rnd(i: u32, k: u32) -> f32 {
+        uniform(Counter {
+            seed: 11,
+            frame: 0,
+            node: i,
+            index: k,
+        })
+    }
+
+    fn points(n: u32) -> Vec<Vec3> {
+        // Some points outside the domain too: they clamp into border cells.
+        (0..n)
+            .map(|i| {
+                Vec3::new(
+                    rnd(i, 0) * 1.2 - 0.1,
+                    rnd(i, 1) * 0.6 - 0.05,
+                    rnd(i, 2) * 0.8 - 0.05,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn counts_match_brute_force_and_cells_keep_input_order() {
+        let dom = Aabb::new(Vec3::ZERO, Vec3::new(1.0, 0.5, 0.7));
+        let _ = dom;
+        // Grids built for the query radius and larger ones.
+        for radius in [0.1, 0.13, 0.3] {
+            let mut g = FluidGrid::new(radius).unwrap();
+            let pts = points(40_000);
+            g.build(pts.len(), |i| pts[i], |i| pts[i]).unwrap();
+            let spec = *g.spec();
+            for q in 0..300 {
+                let p = Vec3::new(
+                    rnd(q, 5) * 1.4 - 0.2,
+                    rnd(q, 6) * 0.7 - 0.1,
+                    rnd(q, 7) * 1.0 - 0.15,
+                );
+                let brute = pts
+                    .iter()
+                    .filter(|x| (**x - p).length_squared() < 0.01)
+                    .count();
+                assert_eq!(
+                    g.count(p, 0.1) as usize,
+                    brute,
+                    "grid radius {radius} at {p}"
+                );
+                assert_eq!(g.sample(p, 0.1).0 as usize, brute);
+            }
+            for c in 0..spec.len() {
+                let cell = g.cell_members(c);
+                assert!(cell.windows(2).all(|w| w[0] < w[1]));
+                assert!(cell.iter().all(|&i| g.cell_of(pts[i as usize]) == c));
+            }
+            assert_eq!(g.start[spec.len()] as usize, pts.len());
+        }
+    }
+
+    #[test]
+    fn kernel_sums_match_brute_force() {
+        use spindrift_core::particles::kernel_weight;
+        let pts = points(20_000);
+        let vel: Vec<Vec3> = (0..pts.len() as u32)
+            .map(|i| Vec3::new(rnd(i, 3), rnd(i, 4), rnd(i, 5)) - 0.5)
+            .collect();
+        let mut g = FluidGrid::new(0.1).unwrap();
+        g.build(pts.len(), |i| pts[i], |i| vel[i]).unwrap();
+        for q in 0..200 {
+            let p = Vec3::new(rnd(q, 5), rnd(q, 6) * 0.5, rnd(q, 7) * 0.7);
+            let (mut w, mut wv) = (0.0f64, [0.0f64; 3]);
+            for (x, v) in pts.iter().zip(&vel) {
+                let d = *x - p;
+                let k = kernel_weight(d.x * d.x + d.y * d.y + d.z * d.z, 0.01) as f64;
+                w += k;
+                for a in 0..3 {
+                    wv[a] += k * v[a] as f64;
+                }
+            }
+            let (_, gwv, gw) = g.sample(p, 0.1);
+            assert!((gw as f64 - w).abs() <= 1e-5 * w.max(1.0), "{gw} vs {w}");
+            for a in 0..3 {
+                assert!((gwv[a] as f64 - wv[a]).abs() <= 1e-5 * w.max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn sort_does_not_depend_on_the_split() {
+        let keys: Vec<u32> = (0..100_000).map(|i| (rnd(i, 9) * 777.0) as u32).collect();
+        let run = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let (mut s, mut o) = (Vec::new(), Vec::new());
+                counting_sort(&keys, 777, &mut s, &mut o, &mut SortScratch::default());
+                (s, o.iter().map(|a| a.load(Relaxed)).collect::<Vec<_>>())
+            })
+        };
+        let (a, b) = (run(1), run(3));
+        assert_eq!(a, b);
+        let mut expect: Vec<u32> = (0..keys.len() as u32).collect();
+        expect.sort_by_key(|&i| keys[i as usize]);
+        assert_eq!(a.1, expect);
+    }
+
+    #[test]
+    fn empty_grid_and_nan_particles() {
+        let mut g = FluidGrid::new(0.5).unwrap();
+        g.build(0, |_| Vec3::ZERO, |_| Vec3::ZERO).unwrap();
+        assert_eq!(g.count(Vec3::splat(0.5), 0.1), 0);
+        let pts = [Vec3::splat(f32::NAN), Vec3::splat(0.5)];
+        g.build(2, |i| pts[i], |_| Vec3::splat(f32::INFINITY))
+            .unwrap();
+        let (n, wv, w) = g.sample(Vec3::splat(0.5), 0.1);
+        assert_eq!((n, wv, w), (1, Vec3::ZERO, 1.0));
+    }
+}

@@ -1,0 +1,86 @@
+//! The particle pool of paper §6.4: a fixed capacity `n_seed·n_node + n_max` allocated
+//! once, the living particles at the front, seeds appended after them.
+//!
+//! Guarantees: the pool never holds more than its capacity (a seed that does not fit is
+//! dropped and counted, never written anywhere) and never reallocates after creation;
+//! compaction is the paper's partition made stable — living particles keep their relative
+//! order, so a seeded run repeats bit for bit.
+
+use crate::CpuError;
+use spindrift_core::particles::DiffuseParticle;
+use spindrift_core::CoreError;
+
+/// A fixed-capacity pool of diffuse particles.
+#[derive(Clone, Debug)]
+pub struct DiffusePool {
+    particles: Vec<DiffuseParticle>,
+    capacity: usize,
+}
+
+impl DiffusePool {
+    /// An empty pool of `capacity` particles, allocated now (an allocation failure is a
+    /// [`CoreError::Capacity`] error, not an abort).
+    pub fn with_capacity(capacity: usize) -> Result<Self, CpuError> {
+        let mut particles = Vec::new();
+        particles
+            .try_reserve_exact(capacity)
+            .map_err(|_| CoreError::Capacity {
+                what: "diffuse particle pool",
+                capacity,
+            })?;
+        Ok(Self {
+            particles,
+            capacity,
+        })
+    }
+
+    /// The fixed capacity.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Particles in the pool (the paper's `n_now` after compaction).
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// True when the pool holds no particle.
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+
+    /// Free slots.
+    pub fn room(&self) -> usize {
+        self.capacity - self.particles.len()
+    }
+
+    /// The particles, front to back.
+    pub fn as_slice(&self) -> &[DiffuseParticle] {
+        &self.particles
+    }
+
+    /// The particles, mutably (their number cannot change through this).
+    pub fn as_mut_slice(&mut self) -> &mut [DiffuseParticle] {
+        &mut self.particles
+    }
+
+    /// Appends as many of `seeds` as fit, in order; returns `(appended, dropped)`.
+    pub fn append(&mut self, seeds: &[DiffuseParticle]) -> (usize, usize) {
+        let k = seeds.len().min(self.room());
+        self.particles.extend_from_slice(&seeds[..k]);
+        (k, seeds.len() - k)
+    }
+
+    /// Removes every particle with `t_life ≤ 0` (or NaN), keeping the order of the others;
+    /// returns how many were removed.
+    pub fn compact(&mut self) -> usize {
+        let before = self.particles.len();
+        self.particles.retain(DiffuseParticle::is_alive);
+        before - self.particles.len()
+    }
+
+    /// Empties the pool (the capacity stays allocated).
+    pub fn clear(&mut self) {
+        self.particles.clear();
+    }
+}

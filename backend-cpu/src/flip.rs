@@ -1,1 +1,0 @@
-//! FLIP solver on the CPU (issue 3): placeholder.

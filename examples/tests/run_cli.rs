@@ -1,0 +1,248 @@
+//! `spindrift run` and `spindrift presets` end to end (SPEC §5), at reduced grids.
+
+use std::path::Path;
+use std::process::Command;
+
+fn spindrift(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_spindrift"))
+        .args(args)
+        .output()
+        .expect("run spindrift")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = spindrift(args);
+    assert!(
+        o.status.success(),
+        "spindrift {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stats(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// (vertex count, payload bytes) of a binary PLY, checking its header.
+fn ply(path: &Path) -> (usize, usize) {
+    let b = std::fs::read(path).unwrap();
+    let end = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let head = std::str::from_utf8(&b[..end]).unwrap();
+    assert!(head.starts_with("ply\nformat binary_little_endian 1.0\n"));
+    for p in ["x", "y", "z", "vx", "vy", "vz"] {
+        assert!(head.contains(&format!("property float {p}\n")), "{head}");
+    }
+    let n: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    (n, b.len() - end)
+}
+
+const SMALL: &str = "domain.cells=[24, 16, 12]";
+
+#[test]
+fn run_writes_stats_ply_and_heat_maps() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("db");
+    ok(&[
+        "run",
+        "dam-break",
+        "--frames",
+        "3",
+        "--output",
+        out.to_str().unwrap(),
+        "--set",
+        SMALL,
+        "--set",
+        "output.heatmap_every=2",
+    ]);
+    let s = stats(&out);
+    assert_eq!(s.len(), 3);
+    for (k, line) in s.iter().enumerate() {
+        for key in [
+            "frame",
+            "time",
+            "fluid_particles",
+            "diffuse",
+            "dropped_seeds",
+            "max_speed",
+            "front_x",
+            "layers",
+            "flip",
+            "an",
+            "dp",
+            "and",
+            "anl",
+            "dpp",
+        ] {
+            assert!(line.get(key).is_some(), "frame {k}: no `{key}` in {line}");
+        }
+        for c in ["spray", "foam", "bubble"] {
+            assert_eq!(line["diffuse"][c], 0);
+        }
+        assert_eq!(line["frame"], k as u64);
+        assert_eq!(line["layers"], 4);
+        // #D = 4 runs every stage of the analysis.
+        for key in ["flip", "an", "and", "anl"] {
+            assert!(line[key].as_f64().unwrap() > 0.0, "{key} = {}", line[key]);
+        }
+        assert!(line["and"].as_f64() >= line["an"].as_f64());
+        let t = line["time"].as_f64().unwrap();
+        assert!((t - (k + 1) as f64 / 60.0).abs() < 1e-5, "time {t}");
+        let (n, bytes) = ply(&out.join(format!("fluid_{k:04}.ply")));
+        assert_eq!(n as u64, line["fluid_particles"].as_u64().unwrap());
+        assert_eq!(bytes, 24 * n);
+    }
+    // 18×36 cells of column at 1/4 the resolution: 4.5 × 9 cells.
+    assert!(s[0]["fluid_particles"].as_u64().unwrap() > 2000);
+    for l in 0..4 {
+        for f in [0, 2] {
+            for kind in ["depth", "y"] {
+                let p = out.join(format!("{kind}_L{l}_{f:04}.png"));
+                assert!(p.is_file(), "{}", p.display());
+            }
+        }
+        assert!(!out.join(format!("depth_L{l}_0001.png")).exists());
+    }
+    // No temporary file is left behind.
+    for e in std::fs::read_dir(&out).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with('.'), "left over: {name}");
+    }
+}
+
+#[test]
+fn run_single_layer_presets_skip_peeling_and_level_analysis() {
+    let t = tempfile::tempdir().unwrap();
+    for (preset, cells) in [
+        ("interaction", SMALL),
+        ("waterfall", "domain.cells=[16, 16, 16]"),
+    ] {
+        let out = t.path().join(preset);
+        ok(&[
+            "run",
+            preset,
+            "--frames",
+            "2",
+            "--output",
+            out.to_str().unwrap(),
+            "--set",
+            cells,
+            "--set",
+            "output.ply=false",
+            "--set",
+            "output.heatmap_every=0",
+        ]);
+        for line in stats(&out) {
+            assert_eq!(line["layers"], 1, "{preset}");
+            assert_eq!(line["and"], 0.0, "{preset}: {line}");
+            assert_eq!(line["anl"], 0.0, "{preset}: {line}");
+            assert_eq!(line["peel"], 0.0, "{preset}: {line}");
+            assert!(line["an"].as_f64().unwrap() > 0.0);
+            assert_eq!(line["fluid_pixels"].as_array().unwrap().len(), 1);
+        }
+        assert!(!out.join("fluid_0000.ply").exists());
+    }
+}
+
+fn strip_timings(mut v: serde_json::Value) -> serde_json::Value {
+    for k in [
+        "flip",
+        "an",
+        "and",
+        "anl",
+        "dp",
+        "dpp",
+        "capture",
+        "peel",
+        "flip_stages",
+    ] {
+        v.as_object_mut().unwrap().remove(k);
+    }
+    v
+}
+
+#[test]
+fn run_seeded_runs_are_bit_identical() {
+    let t = tempfile::tempdir().unwrap();
+    let go = |name: &str, seed: &str| {
+        let out = t.path().join(name);
+        ok(&[
+            "run",
+            "pouring",
+            "--frames",
+            "3",
+            "--seed",
+            seed,
+            "--output",
+            out.to_str().unwrap(),
+            "--set",
+            "domain.cells=[24, 16, 16]",
+            "--set",
+            "output.heatmap_every=0",
+        ]);
+        out
+    };
+    let (a, b, c) = (go("a", "5"), go("b", "5"), go("c", "6"));
+    for f in 0..3 {
+        let name = format!("fluid_{f:04}.ply");
+        let (pa, pb, pc) = (
+            std::fs::read(a.join(&name)).unwrap(),
+            std::fs::read(b.join(&name)).unwrap(),
+            std::fs::read(c.join(&name)).unwrap(),
+        );
+        assert_eq!(pa, pb, "frame {f}: same seed, different particles");
+        assert_ne!(pa, pc, "frame {f}: the seed changed nothing");
+    }
+    let sa: Vec<_> = stats(&a).into_iter().map(strip_timings).collect();
+    let sb: Vec<_> = stats(&b).into_iter().map(strip_timings).collect();
+    assert_eq!(sa, sb);
+    // The emitters ran.
+    assert!(sa[2]["emitted"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn run_backend_wgpu_is_refused_and_writes_nothing() {
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("w");
+    let o = spindrift(&[
+        "run",
+        "dam-break",
+        "--frames",
+        "1",
+        "--backend",
+        "wgpu",
+        "--output",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("wgpu"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn presets_list_and_show() {
+    let list = ok(&["presets"]);
+    for p in ["dam-break", "interaction", "pouring", "waterfall"] {
+        assert!(list.lines().any(|l| l.starts_with(p)), "{list}");
+        let text = ok(&["presets", "show", p]);
+        let t: toml::Table = toml::from_str(&text).unwrap();
+        assert!(t.contains_key("domain") && t.contains_key("time"), "{p}");
+    }
+    let db: toml::Table = toml::from_str(&ok(&["presets", "show", "dam-break"])).unwrap();
+    assert!(db["column"].get("width").is_some() && db["column"].get("height").is_some());
+    let o = spindrift(&["presets", "show", "nope"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope"));
+    // --help on the subcommand.
+    assert!(ok(&["run", "--help"]).contains("--seed"));
+}
