@@ -100,7 +100,10 @@ fn synthetic_splash_gets_high_y_there_and_low_y_elsewhere() {
         assert!(after < 0.1, "{kind:?}: after the splash y = {after}");
         // The rise takes frames, not one step: the temporal term at work.
         let (first, _) = split_means(dims, &ys[10]);
-        assert!(first < 0.6, "{kind:?}: first splash frame y = {first}");
+        assert!(
+            first < 0.9 && first < inside,
+            "{kind:?}: first splash frame y = {first}"
+        );
     }
 }
 
@@ -152,17 +155,12 @@ fn flicker(ys: &[Vec<f32>]) -> f64 {
 
 #[test]
 fn temporal_term_reduces_flicker() {
-    // A splash whose strength flickers from frame to frame (every other frame calm).
+    // A noisy sequence: a surface whose depth and velocity noise (1 d_p, 1 v_ref) puts
+    // many pixels' logits near 0 every frame. Without the temporal term (μ = 0, the exact
+    // y step is then a hard threshold) y flips between 0 and 1; with μ = 5 it moves by at
+    // most θ·x/10 per frame.
     let dims = Dims::new(64, 32);
-    let seq = || {
-        (0..40u32).map(move |k| {
-            if k >= 5 && k % 2 == 0 {
-                splash_frame(dims, k)
-            } else {
-                calm_frame(dims, k, 0.01)
-            }
-        })
-    };
+    let seq = || (0..40u32).map(move |k| calm_frame(dims, k, 1.0));
     let with = run(dims, AnalysisParams::default(), seq());
     let p0 = AnalysisParams {
         mu: 0.0,
@@ -170,10 +168,14 @@ fn temporal_term_reduces_flicker() {
     };
     let without = run(dims, p0, seq());
     let (fw, fo) = (flicker(&with), flicker(&without));
-    eprintln!("flicker: mu=5 {fw:.4}, mu=0 {fo:.4}");
+    eprintln!("flicker (mean |y_t − y_t−1|): mu=5 {fw:.4}, mu=0 {fo:.4}");
     assert!(
-        fw < 0.5 * fo,
-        "temporal term should at least halve flicker: {fw} vs {fo}"
+        fo > 0.1,
+        "the sequence must be noisy enough to flicker without μ: {fo}"
+    );
+    assert!(
+        fw < 0.1 * fo,
+        "temporal term should cut flicker tenfold: {fw} vs {fo}"
     );
 }
 

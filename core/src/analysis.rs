@@ -18,6 +18,8 @@ use crate::traits::AnalysisBackend;
 /// One layer's buffers and the state it carries between frames.
 struct Layer<B: AnalysisBackend> {
     depth: B::Buffer,
+    /// q_2, the finest guided-filter output: what the level analysis differentiates.
+    smooth: B::Buffer,
     vel: B::Buffer,
     prev_vel: B::Buffer,
     y1: B::Buffer,
@@ -68,8 +70,11 @@ impl<B: AnalysisBackend> Analyzer<B> {
         for _ in 0..n_layers {
             let mut depth = backend.alloc(n)?;
             backend.fill(&mut depth, EMPTY)?;
+            let mut smooth = backend.alloc(n)?;
+            backend.fill(&mut smooth, EMPTY)?;
             let layer = Layer {
                 depth,
+                smooth,
                 vel: backend.alloc(n * VELOCITY_CHANNELS)?,
                 prev_vel: backend.alloc(n * VELOCITY_CHANNELS)?,
                 y1: backend.alloc(n)?,
@@ -192,6 +197,7 @@ impl<B: AnalysisBackend> Analyzer<B> {
         self.check_layer(l)?;
         let dims = self.dims;
         let p = self.params;
+        let multi = self.layers.len() > 1;
         let [q0, q1, q2] = &mut self.q;
         let layer = &mut self.layers[l];
         backend.guided_filter(dims, &layer.depth, p.radii[0], p.eps, q0)?;
@@ -210,6 +216,12 @@ impl<B: AnalysisBackend> Analyzer<B> {
             &FeatureScales::from(&self.scales),
             &mut self.features,
         )?;
+        if multi {
+            // Kept for the level analysis: differences across peels of the raw buffers are
+            // dominated by the particle sampling (a peel's surface is the tops of whichever
+            // particles remain); q_2 keeps real gaps and drops that noise.
+            backend.copy(q0, &mut layer.smooth)?;
+        }
         let rep = backend.regress(
             dims,
             &self.features,
@@ -246,7 +258,7 @@ impl<B: AnalysisBackend> Analyzer<B> {
         for l in 1..n {
             {
                 let depths: heapless::Vec<&B::Buffer, MAX_LAYERS> =
-                    self.layers.iter().map(|x| &x.depth).collect();
+                    self.layers.iter().map(|x| &x.smooth).collect();
                 let vels: heapless::Vec<&B::Buffer, MAX_LAYERS> =
                     self.layers.iter().map(|x| &x.vel).collect();
                 backend.level_features(

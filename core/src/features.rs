@@ -156,7 +156,11 @@ pub fn surface_features_at(
     }
     let detail = crate::guided::multiscale_detail(d, [q[0][i], q[1][i], q[2][i]]);
     let x1 = x1_detail(detail, s.depth_scale, s.particle_diameter);
-    let n = height_neighbourhood(dims, depth, x, z, s.depth_scale);
+    // The curvature is taken on the finest guided-filter output q_2 rather than on the raw
+    // depth: at one pixel per d_p or finer, the raw buffer's sphere caps and sampling
+    // gaps have curvatures of order 1/d_p everywhere, even on still water; q_2 keeps the
+    // edges (a = σ²/(σ²+ε) ≈ 1 across them) and removes that noise.
+    let n = height_neighbourhood(dims, q[0], x, z, s.depth_scale);
     let x2 = x2_curvature(&n, s.pixel_size, s.particle_diameter);
     let x3 = match (vel, prev_vel) {
         (Some(v), Some(p)) => {

@@ -101,19 +101,21 @@ pub fn surface_features(
             }
             let detail = ((c - q[0][i]).abs() + (c - q[1][i]).abs() + (c - q[2][i]).abs()) / 3.0;
             let x1 = x1_detail(detail, ds, dp);
+            // Curvature of the finest guided output q_2 (see core::features).
+            let qc = q[0][i];
             let mut n = [[0.0f64; 3]; 3];
             for (dz, row) in n.iter_mut().enumerate() {
                 for (dx, v) in row.iter_mut().enumerate() {
                     let xx = x as i64 + dx as i64 - 1;
                     let zz = z as i64 + dz as i64 - 1;
-                    let mut d = c;
+                    let mut d = qc;
                     if xx >= 0 && zz >= 0 && (xx as usize) < w && (zz as usize) < h {
-                        let nd = depth[zz as usize * w + xx as usize];
+                        let nd = q[0][zz as usize * w + xx as usize];
                         if fluid(nd) {
                             d = nd;
                         }
                     }
-                    *v = -(d - c) * ds;
+                    *v = -(d - qc) * ds;
                 }
             }
             let x2 = x2_curvature(&n, s.pixel_size as f64, dp);

@@ -9,6 +9,7 @@ mod backend;
 mod bench;
 mod filter;
 mod io;
+mod preview;
 mod run;
 mod scene;
 

@@ -17,10 +17,16 @@ use crate::backend::BackendChoice;
 use crate::io::{finite_range, heat_map_png, write_atomic};
 use crate::scene::{self, Scene};
 use anyhow::{anyhow, bail, Context, Result};
+use glam::Vec3;
 use serde::Serialize;
 use spindrift_core::analysis::Analyzer;
+use spindrift_core::particles::bulk_count;
 use spindrift_core::traits::Backend;
 use spindrift_cpu::capture::{capture_frame, CaptureScratch, LayerCapture};
+use spindrift_cpu::diffuse::{
+    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseSystem, DragModel, LayerView, NoSolids,
+    ProjectedGrid, SceneGeometry, StepInput,
+};
 use spindrift_cpu::flip::FlipSolver;
 use spindrift_cpu::CpuBackend;
 use std::io::Write;
@@ -49,7 +55,7 @@ pub struct RunArgs {
     pub set: Vec<String>,
 }
 
-/// Diffuse particle counts per class (the diffuse stage is integrated separately; zeros
+/// Diffuse particle counts per class (zeros
 /// until then).
 #[derive(Serialize, Clone, Copy, Debug, Default, PartialEq)]
 pub struct DiffuseCounts {
@@ -169,6 +175,51 @@ pub struct Pipeline {
     capture_scratch: CaptureScratch,
     active: Vec<bool>,
     frame: u32,
+    diffuse: Option<DiffuseSystem>,
+}
+
+/// The solver's solids as a collider for the diffuse particles.
+struct SolverSolids<'a>(&'a FlipSolver);
+
+impl Collider for SolverSolids<'_> {
+    fn sdf(&self, p: Vec3) -> f32 {
+        self.0.solid_distance(p.to_array())
+    }
+}
+
+/// The diffuse system's configuration from the scene's `[diffuse]` section, with the
+/// classification's bulk count derived from the FLIP particle density.
+pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
+    let d = &s.diffuse;
+    let mut c = DiffuseConfig {
+        seed: s.flip.seed,
+        n_max: d.n_max,
+        k_b: d.buoyancy,
+        gravity: Vec3::from_array(s.flip.gravity),
+        ..DiffuseConfig::default()
+    };
+    c.seeding.rate = d.rate;
+    c.seeding.n_seed = d.n_seed;
+    c.seeding.y_min = d.y_min;
+    c.seeding.emission_scale = d.emission;
+    c.seeding.lifetime_scale = d.lifetime;
+    c.drag = match d.drag.as_str() {
+        "exact" => DragModel::Rate {
+            c_d: d.drag_coefficient,
+        },
+        "per-step" => DragModel::PerStep {
+            k_d: d.drag_coefficient,
+        },
+        other => bail!("diffuse.drag: expected \"exact\" or \"per-step\", got \"{other}\""),
+    };
+    let dx = s.flip.grid.dx;
+    let ppc = (s.flip.particles_per_axis as f32).powi(3);
+    c.thresholds.bulk_count = bulk_count(
+        c.classify_radius * s.particle_diameter,
+        ppc / (dx * dx * dx),
+    );
+    c.validate().map_err(|e| anyhow!("diffuse: {e}"))?;
+    Ok(c)
 }
 
 impl Pipeline {
@@ -181,7 +232,29 @@ impl Pipeline {
         let dims = scene.capture.dims();
         let analyzer = Analyzer::new(&backend, dims, scene.layers, scene.params, scene.scales)
             .map_err(|e| anyhow!("analysis: {e}"))?;
+        let diffuse = if scene.diffuse_enabled {
+            let cp = &scene.capture;
+            let size = scene.flip.grid.size();
+            let geometry = SceneGeometry {
+                domain: Aabb::new(Vec3::ZERO, Vec3::from_array(size)),
+                grid: ProjectedGrid {
+                    dims,
+                    origin_x: 0.0,
+                    origin_z: 0.0,
+                    pixel_size: cp.pixel_size,
+                    camera_y: cp.camera_y,
+                },
+                particle_diameter: scene.particle_diameter,
+            };
+            Some(
+                DiffuseSystem::new(diffuse_config(&scene)?, geometry)
+                    .map_err(|e| anyhow!("diffuse: {e}"))?,
+            )
+        } else {
+            None
+        };
         Ok(Self {
+            diffuse,
             scratch: vec![0.0; 4 * dims.len()],
             scene,
             solver,
@@ -196,6 +269,11 @@ impl Pipeline {
     /// The scene.
     pub fn scene(&self) -> &Scene {
         &self.scene
+    }
+
+    /// The diffuse system (None when `[diffuse] enabled = false`).
+    pub fn diffuse(&self) -> Option<&DiffuseSystem> {
+        self.diffuse.as_ref()
     }
 
     /// The solver.
@@ -251,6 +329,58 @@ impl Pipeline {
             y.push(v);
         }
         self.analyzer.end_frame(b)?;
+        // Diffuse materials (paper §5): seeded from y_All, classified, advected. The frame
+        // is split into diffuse steps short enough for the emission to stay linear in dt.
+        let mut dstats = (DiffuseCounts::default(), 0u32, 0.0f64);
+        if let Some(sys) = self.diffuse.as_mut() {
+            let clock = Instant::now();
+            // Zero-copy views: [f32; 3] and glam's Vec3 are both 12-byte Pod.
+            let fluid_pos: &[Vec3] = bytemuck::cast_slice(self.solver.positions());
+            let fluid_vel: &[Vec3] = bytemuck::cast_slice(self.solver.velocities());
+            let views: Vec<LayerView<'_>> = layers
+                .iter()
+                .zip(&y)
+                .map(|(l, y)| LayerView {
+                    depth_world: &l.depth,
+                    velocity: &l.velocity,
+                    y,
+                })
+                .collect();
+            let frame_dt = (1.0 / s.fps) as f32;
+            let n = (frame_dt / sys.max_invariant_dt()).ceil().max(1.0) as u32;
+            let no_solids = NoSolids;
+            let solids = SolverSolids(&self.solver);
+            let collider: &dyn Collider = if s.solids.is_empty() {
+                &no_solids
+            } else {
+                &solids
+            };
+            let mut st = None;
+            let mut dropped = 0;
+            for _ in 0..n {
+                let r = sys
+                    .step(&StepInput {
+                        fluid_positions: fluid_pos,
+                        fluid_velocities: fluid_vel,
+                        layers: &views,
+                        dt: frame_dt / n as f32,
+                        collider,
+                    })
+                    .map_err(|e| anyhow!("frame {}: diffuse: {e}", self.frame))?;
+                dropped += r.dropped_seeds;
+                st = Some(r);
+            }
+            let counts = st.map(|r| r.counts).unwrap_or_default();
+            dstats = (
+                DiffuseCounts {
+                    spray: counts.spray as u64,
+                    foam: counts.foam as u64,
+                    bubble: counts.bubble as u64,
+                },
+                dropped,
+                ms(clock),
+            );
+        }
         let c = self.solver.counters();
         let floor = 2.0 * s.particle_diameter;
         let front_x = self
@@ -264,17 +394,18 @@ impl Pipeline {
             frame: self.frame,
             time: self.solver.time(),
             fluid_particles: self.solver.particle_count(),
-            diffuse: DiffuseCounts::default(),
-            dropped_seeds: 0,
+            diffuse: dstats.0,
+            dropped_seeds: dstats.1 as u64,
             max_speed: self.solver.max_speed(),
             front_x,
             layers: s.layers,
             flip: flip_ms,
             an,
-            dp: 0.0,
+            // DP: the whole diffuse stage; DPP: the same when it seeds from peeled layers.
+            dp: dstats.2,
             and_: if multi { and_ } else { 0.0 },
             anl,
-            dpp: 0.0,
+            dpp: if multi { dstats.2 } else { 0.0 },
             capture: 1e3 * ct.capture,
             peel: 1e3 * ct.peel,
             substeps: flip.substeps,
@@ -376,6 +507,27 @@ pub fn main(a: RunArgs) -> Result<()> {
                 pipe.solver().positions(),
                 pipe.solver().velocities(),
             )?;
+        }
+        if let Some(sys) = pipe.diffuse() {
+            if s.output.ply && f.is_multiple_of(s.output.ply_every) {
+                write_atomic(&out_dir.join(ply_file_name(f)), |file| {
+                    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+                    sys.write_ply(&mut w)?;
+                    w.flush()?;
+                    Ok(())
+                })?;
+            }
+            if s.output.preview {
+                let size = pipe.solver().grid().size();
+                crate::preview::write_preview(
+                    &out_dir.join(format!("preview_{f:04}.png")),
+                    size,
+                    pipe.solver().positions(),
+                    sys.positions()
+                        .zip(sys.classes())
+                        .map(|(p, c)| (p.to_array(), c)),
+                )?;
+            }
         }
         if s.output.heatmaps_at(f) {
             let dims = s.capture.dims();

@@ -12,7 +12,7 @@
 //!   `"x-" "x+" "y-" "y+" "z-" "z+"` [none], `gravity` [[0, −9.81, 0]].
 //! * `[time]` `frames`, `fps`, `max_dt` [1/(2·fps)], `cfl` [1].
 //! * `[particles]` `per_cell` (1, 8, 27 or 64) [8], `seed` [1], `jitter` (0..1) [1],
-//!   `diameter` d_p [dx/3: three pixels per cell, as Table 1's depth buffers].
+//!   `diameter` d_p [(6/π·dx³/per_cell)^(1/3), the volume-equivalent sphere: 0.62·dx].
 //! * `[flip]` `blend` (a of eq. 3) [0.95], `preconditioner` (`mic0`, `block-mic0`,
 //!   `jacobi`, `none`) [mic0], `pressure_tol` [1e-6], `max_iterations` [1000],
 //!   `extrapolation_layers` [0 = auto].
@@ -24,7 +24,8 @@
 //!   `radius`, `amplitude` [0], `period` [1], `phase` [0] (`c(t) = center +
 //!   amplitude·sin(2πt/period + phase)`); `type = "terrain"` with `heights`, rows along z of
 //!   samples along x spanning the floor corner to corner.
-//! * `[capture]` `pixel_size` [d_p], `kernel_radius` in d_p [2].
+//! * `[capture]` `pixel_size` [dx/3: three pixels per cell, as Table 1], `kernel_radius` in
+//!   d_p [2].
 //! * `[analysis]` `layers` (#D, 1..8) [1], `lambda` (λ in d_p) [3], `v_ref` (m/s)
 //!   [√(g·d_p)], and any analysis parameter by the paper's name (`eps`, `r`, `mu`,
 //!   `alpha1`, `alpha2`, `omega1`, `omega2`, `solver`, …: `AnalysisParams::KEYS`).
@@ -262,14 +263,46 @@ impl Default for CaptureDef {
     }
 }
 
-#[derive(Deserialize, Debug, Clone)]
+/// `[diffuse]`: spray, foam and bubbles (defaults: `spindrift_cpu::diffuse::DiffuseConfig`).
+#[derive(Deserialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-struct DiffuseDef {
-    enabled: bool,
+pub struct DiffuseDef {
+    /// Run the diffuse stage at all.
+    pub enabled: bool,
+    /// Expected seeds per node per unit of the scene time scale τ = √(d_p/g) at y = 1.
+    pub rate: f32,
+    /// Candidate slots per node per step (the paper's n_seed).
+    pub n_seed: u32,
+    /// Criterion below which nothing is emitted.
+    pub y_min: f32,
+    /// Pool room beyond one full step of seeds (the paper's n_max).
+    pub n_max: usize,
+    /// Emission scale per class [spray, foam, bubble].
+    pub emission: [f32; 3],
+    /// Lifetime scale per class [spray, foam, bubble] (t_life = L·|v_f|/g).
+    pub lifetime: [f32; 3],
+    /// Buoyancy coefficient k_b.
+    pub buoyancy: f32,
+    /// Bubble drag: "exact" (rate form, c_d per τ) or "per-step" (Ihmsen's k_d).
+    pub drag: String,
+    /// c_d (per τ) for "exact", k_d for "per-step".
+    pub drag_coefficient: f32,
 }
 impl Default for DiffuseDef {
     fn default() -> Self {
-        Self { enabled: true }
+        let c = spindrift_cpu::diffuse::DiffuseConfig::default();
+        Self {
+            enabled: true,
+            rate: c.seeding.rate,
+            n_seed: c.seeding.n_seed,
+            y_min: c.seeding.y_min,
+            n_max: c.n_max,
+            emission: c.seeding.emission_scale,
+            lifetime: c.seeding.lifetime_scale,
+            buoyancy: c.k_b,
+            drag: "exact".into(),
+            drag_coefficient: 0.5,
+        }
     }
 }
 
@@ -285,6 +318,8 @@ pub struct OutputDef {
     pub heatmap_every: u32,
     /// Heat maps at these frames too.
     pub heatmap_frames: Vec<u32>,
+    /// Write `preview_NNNN.png` (front view, diffuse particles by class) every frame.
+    pub preview: bool,
 }
 impl Default for OutputDef {
     fn default() -> Self {
@@ -293,6 +328,7 @@ impl Default for OutputDef {
             ply_every: 1,
             heatmap_every: 30,
             heatmap_frames: Vec::new(),
+            preview: true,
         }
     }
 }
@@ -334,10 +370,10 @@ pub struct Scene {
     pub params: AnalysisParams,
     /// Analysis scales.
     pub scales: SceneScales,
-    /// Whether diffuse materials are wanted; read by the diffuse stage, which is integrated
-    /// separately (issue 4).
-    #[allow(dead_code)]
+    /// Whether diffuse materials are wanted.
     pub diffuse_enabled: bool,
+    /// The `[diffuse]` controls.
+    pub diffuse: DiffuseDef,
     /// Outputs.
     pub output: OutputDef,
 }
@@ -576,9 +612,15 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
             f.particles.jitter
         );
     }
+    // d_p defaults to the diameter of the sphere with a particle's share of its cell's
+    // volume, (6/π · dx³/n)^(1/3): 0.62·dx at 8 per cell. Spheres that small still
+    // overlap their neighbours (spacing dx/2), so the captured surface has no holes; with
+    // d_p = dx/3 the depth buffer showed the layer below through every gap, and that
+    // sampling noise read as "detail" everywhere on still water.
+    let default_dp = (6.0 / std::f64::consts::PI * dx * dx * dx / (per_axis as f64).powi(3)).cbrt();
     let dp = positive(
         "particles.diameter",
-        f.particles.diameter.unwrap_or(dx / 3.0),
+        f.particles.diameter.unwrap_or(default_dp),
     )?;
     // FLIP.
     if !(0.0..=1.0).contains(&f.flip.blend) {
@@ -755,7 +797,11 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
         s.validate().map_err(|e| anyhow!("solid: {e}"))?;
     }
     // Capture.
-    let pixel = positive("capture.pixel_size", f.capture.pixel_size.unwrap_or(dp))?;
+    // Three pixels per cell, as Table 1's depth buffers (288×144 for 96×48 cells).
+    let pixel = positive(
+        "capture.pixel_size",
+        f.capture.pixel_size.unwrap_or(dx / 3.0),
+    )?;
     let kr = positive("capture.kernel_radius", f.capture.kernel_radius)?;
     let capture = CaptureParams::new(
         size[0] as f32,
@@ -841,6 +887,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
         params,
         scales,
         diffuse_enabled: f.diffuse.enabled,
+        diffuse: f.diffuse.clone(),
         output: f.output,
     })
 }

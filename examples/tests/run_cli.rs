@@ -85,9 +85,18 @@ fn run_writes_stats_ply_and_heat_maps() {
         ] {
             assert!(line.get(key).is_some(), "frame {k}: no `{key}` in {line}");
         }
-        for c in ["spray", "foam", "bubble"] {
-            assert_eq!(line["diffuse"][c], 0);
-        }
+        // The diffuse stage runs (dam-break has [diffuse] enabled): its PLY holds exactly
+        // the particles counted in the stats, 1 uchar + 7 floats each.
+        let diffuse: u64 = ["spray", "foam", "bubble"]
+            .iter()
+            .map(|c| line["diffuse"][c].as_u64().unwrap())
+            .sum();
+        let (nd, bytes) = ply(&out.join(format!("diffuse_{k:04}.ply")));
+        assert_eq!(nd as u64, diffuse);
+        assert_eq!(bytes, 29 * nd);
+        assert!(line["dp"].as_f64().unwrap() > 0.0);
+        assert_eq!(line["dp"], line["dpp"], "#D = 4: the diffuse stage seeds from peeled layers");
+        assert!(out.join(format!("preview_{k:04}.png")).is_file());
         assert_eq!(line["frame"], k as u64);
         assert_eq!(line["layers"], 4);
         // #D = 4 runs every stage of the analysis.

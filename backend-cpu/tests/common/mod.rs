@@ -45,7 +45,7 @@ pub fn in_splash(dims: Dims, i: usize) -> bool {
 
 /// A calm frame with a breaking bump: inside the disc the surface rises by up to 5 d_p,
 /// with ripples of amplitude 1.5 d_p at a 3-pixel wavelength, and the velocity jumps to a
-/// new random vector of about 1 m/s every frame.
+/// new random vector of about 2 m/s (≈ 6 v_ref) every frame.
 pub fn splash_frame(dims: Dims, frame: u32) -> (Vec<f32>, Vec<f32>) {
     let (mut d, mut v) = calm_frame(dims, frame, 0.01);
     let w = dims.width as usize;
@@ -57,7 +57,7 @@ pub fn splash_frame(dims: Dims, frame: u32) -> (Vec<f32>, Vec<f32>) {
         let ripple = 1.5 * DP * ((x * 2.1 + frame as f32).sin() * (z * 2.1).cos());
         d[i] -= 5.0 * DP * 0.5 + ripple;
         for c in 0..3 {
-            v[3 * i + c] = noise(3, frame, i as u32, c as u32);
+            v[3 * i + c] = 2.0 * noise(3, frame, i as u32, c as u32);
         }
     }
     (d, v)

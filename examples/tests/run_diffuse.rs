@@ -1,0 +1,169 @@
+//! Diffuse materials inside `spindrift run` (issue 4, "Must hold"), at reduced sizes.
+
+use std::path::Path;
+use std::process::Command;
+
+fn run(args: &[&str]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_spindrift"))
+        .args(args)
+        .output()
+        .expect("spawn spindrift");
+    assert!(
+        o.status.success(),
+        "spindrift {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn stats(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn diffuse_total(line: &serde_json::Value) -> u64 {
+    ["spray", "foam", "bubble"]
+        .iter()
+        .map(|c| line["diffuse"][c].as_u64().unwrap())
+        .sum()
+}
+
+#[test]
+fn still_water_emits_no_diffuse_particles() {
+    // A half-full tank at rest for 2 s (120 frames at 60 fps), four layers.
+    let t = tempfile::tempdir().unwrap();
+    let out = t.path().join("tank");
+    run(&[
+        "run",
+        "dam-break",
+        "--output",
+        out.to_str().unwrap(),
+        "--frames",
+        "120",
+        "--set",
+        "domain.cells=[24, 16, 12]",
+        "--set",
+        "column.width=1.5",
+        "--set",
+        "column.height=0.5",
+        "--set",
+        "output.ply=false",
+        "--set",
+        "output.preview=false",
+        "--set",
+        "output.heatmap_every=0",
+    ]);
+    let s = stats(&out);
+    assert_eq!(s.len(), 120);
+    for line in &s {
+        assert_eq!(diffuse_total(line), 0, "still water emitted: {line}");
+        assert_eq!(line["dropped_seeds"], 0);
+    }
+}
+
+/// The reduced dam break of the diffuse tests: 24×16×12 cells (1/4 of the preset's
+/// resolution), 70 frames. At this resolution the splash features are weaker than at full
+/// size, so μ = 1 lets the criterion rise within a frame or two (μ = 5 needs θ·x > 5 at
+/// the first splash frame for y to pass the regression's unstable midpoint).
+const REDUCED: [&str; 12] = [
+    "--frames",
+    "70",
+    "--set",
+    "domain.cells=[24, 16, 12]",
+    "--set",
+    "analysis.mu=1",
+    "--set",
+    "output.preview=false",
+    "--set",
+    "output.ply=false",
+    "--set",
+    "output.heatmap_every=0",
+];
+
+fn reduced_run(out: &Path, extra: &[&str]) -> Vec<serde_json::Value> {
+    let mut a = vec!["run", "dam-break", "--output", out.to_str().unwrap()];
+    a.extend_from_slice(&REDUCED);
+    a.extend_from_slice(extra);
+    run(&a);
+    stats(out)
+}
+
+#[test]
+fn breaking_dam_emits_and_tiny_pool_counts_drops() {
+    let t = tempfile::tempdir().unwrap();
+    let s = reduced_run(&t.path().join("db"), &[]);
+    let total: u64 = s.iter().map(diffuse_total).max().unwrap();
+    assert!(total > 0, "a breaking dam must make whitewater");
+    // The same run with a pool of one step's seeds: drops are counted, never written.
+    let s2 = reduced_run(
+        &t.path().join("tiny"),
+        &[
+            "--set",
+            "diffuse.n_max=0",
+            "--set",
+            "diffuse.n_seed=1",
+            "--set",
+            "diffuse.rate=1000",
+        ],
+    );
+    let dropped: u64 = s2
+        .iter()
+        .map(|l| l["dropped_seeds"].as_u64().unwrap())
+        .sum();
+    let nodes = 3 * 24 * 3 * 12; // the depth buffer: 3 pixels per cell in x and z
+    for l in &s2 {
+        assert!(
+            diffuse_total(l) <= nodes as u64,
+            "pool capacity n_seed·n_node exceeded: {l}"
+        );
+    }
+    assert!(dropped > 0, "a pool of one step's seeds must overflow");
+}
+
+#[test]
+fn whitewater_is_invariant_to_scene_size_and_step() {
+    // 1×: the preset's 1.5 m tank at 60 fps. 4×: a 6 m tank with the same cell count at
+    // half the frame rate, so frame k is at the same dimensionless time t·√(g/L).
+    // Quarter step: the 1× scene with max_dt / 4.
+    let t = tempfile::tempdir().unwrap();
+    let a = reduced_run(&t.path().join("x1"), &[]);
+    let b = reduced_run(
+        &t.path().join("x4"),
+        &[
+            "--set",
+            "domain.size=[6.0, 4.0, 3.0]",
+            "--set",
+            "column.width=1.125",
+            "--set",
+            "column.height=2.25",
+            "--set",
+            "time.fps=30",
+        ],
+    );
+    let c = reduced_run(&t.path().join("dt4"), &["--set", "time.max_dt=0.001"]);
+    let lx = 1.5;
+    let hit = a
+        .iter()
+        .position(|l| l["front_x"].as_f64().is_some_and(|x| x > 0.95 * lx))
+        .expect("the front must reach the far wall");
+    let mut worst = (0.0f64, 0.0f64);
+    for k in hit..a.len() {
+        let (na, nb, nc) = (
+            diffuse_total(&a[k]),
+            diffuse_total(&b[k]),
+            diffuse_total(&c[k]),
+        );
+        assert!(na > 0, "frame {k}: no whitewater to compare");
+        let rb = (nb as f64 - na as f64).abs() / na as f64;
+        let rc = (nc as f64 - na as f64).abs() / na as f64;
+        worst = (worst.0.max(rb), worst.1.max(rc));
+        assert!(rb <= 0.25, "frame {k}: 4× size {nb} vs 1× {na}");
+        assert!(rc <= 0.25, "frame {k}: max_dt/4 {nc} vs full {na}");
+    }
+    eprintln!(
+        "after the front hits the far wall (frame {hit}): worst relative difference 4× size {:.3}, quarter step {:.3}",
+        worst.0, worst.1
+    );
+}
