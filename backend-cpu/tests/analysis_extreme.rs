@@ -142,7 +142,11 @@ fn huge_and_tiny_depths_are_normalised_first() {
     }
     // Dimensionless features: the criterion does not depend on the scene's scale.
     for y in &ys[1..] {
-        let d = y.iter().zip(&ys[0]).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let d = y
+            .iter()
+            .zip(&ys[0])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
         assert!(d < 1e-3, "criterion changed with scale by {d}");
     }
 }

@@ -95,7 +95,10 @@ fn run_writes_stats_ply_and_heat_maps() {
         assert_eq!(nd as u64, diffuse);
         assert_eq!(bytes, 29 * nd);
         assert!(line["dp"].as_f64().unwrap() > 0.0);
-        assert_eq!(line["dp"], line["dpp"], "#D = 4: the diffuse stage seeds from peeled layers");
+        assert_eq!(
+            line["dp"], line["dpp"],
+            "#D = 4: the diffuse stage seeds from peeled layers"
+        );
         assert!(out.join(format!("preview_{k:04}.png")).is_file());
         assert_eq!(line["frame"], k as u64);
         assert_eq!(line["layers"], 4);
