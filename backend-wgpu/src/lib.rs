@@ -1,4 +1,231 @@
 //! # spindrift-wgpu
 //!
-//! The wgpu (WGSL compute) backend of spindrift (issue 5). Placeholder until it lands.
+//! The wgpu backend of spindrift: every analysis kernel of `spindrift-core` as a WGSL compute
+//! shader, one file per stage with the name of its core and CPU twins
+//! (`shaders/guided.wgsl` ↔ `src/guided.rs` ↔ `core/src/guided.rs`), each reading line for
+//! line like the core function it mirrors.
+//!
+//! ## For users
+//! ```no_run
+//! use spindrift_core::traits::{Backend, ImageStages};
+//! let gpu = spindrift_wgpu::WgpuBackend::new()?;
+//! let dims = spindrift_core::Dims::new(4, 2);
+//! let mut input = gpu.alloc(8)?;
+//! gpu.upload(&mut input, &[0.5; 8])?;
+//! let mut q = gpu.alloc(8)?;
+//! gpu.guided_filter(dims, &input, 2, 0.01, &mut q)?;
+//! let mut host = vec![0.0; 8];
+//! gpu.download(&q, &mut host)?;
+//! # Ok::<(), spindrift_wgpu::WgpuError>(())
+//! ```
+//! [`WgpuBackend::new`] opens the first Vulkan adapter; without one it returns
+//! [`WgpuError::NoAdapter`], whose message names the fix (`mesa-vulkan-drivers`). On a
+//! machine without a GPU, Mesa's lavapipe (a software Vulkan driver) runs everything.
+//!
+//! ## Precision
+//! * Per-pixel kernels evaluate the core's float32 functions in the core's order; `exp`
+//!   and `ln_1p` are ports of the libm polynomials the CPU calls (constants bit for bit).
+//! * The guided filter, whose CPU twin sums in float64, sums in two-float arithmetic
+//!   (~48 bits) in a shifted, power-of-two-scaled frame (`shaders/guided.wgsl`): its
+//!   output is the correctly rounded float32 of the filter to within an ULP.
+//! * Reductions follow `core::reduce` exactly (chunks of 64 left to right, then the
+//!   pairwise tree in one workgroup).
+//! * Error-free transformations are shielded from the driver's compiler (`opaque` in
+//!   `shaders/math.wgsl`): Mesa reassociates `(a + b) − a` and fuses products into adds on
+//!   operations WGSL cannot mark exact.
+//!
+//! On lavapipe (Mesa's software Vulkan) every stage is bit-identical to the CPU backend
+//! (measured by `spindrift-conformance`). Hardware drivers may round divisions, square roots
+//! and contracted products differently (a few ULPs); the conformance tolerances are stated
+//! against the float64 reference so that such a device still has to pass them.
+//!
+//! ## For implementors
+//! Pipelines and bind-group layouts are built once in the context; scratch and staging
+//! buffers are grown and reused; every kernel bounds-checks its invocation index. A new
+//! stage adds `shaders/<stage>.wgsl` (compiled after `math.wgsl`), its `KernelDesc`s in
+//! `context::KERNELS`, and records its work with the context's `Recorder::dispatch`.
+//! Each trait call is one submission; only `download`, `logistic_moments` (33 floats) and
+//! `update_y` (one float) read back.
 #![warn(missing_docs)]
+
+mod buffers;
+mod context;
+mod error;
+mod guided;
+mod level;
+mod regression;
+pub mod shaders;
+mod surface;
+
+pub use error::{WgpuError, DRIVER_HINT};
+pub use guided::segment_len;
+
+use spindrift_core::features::FeatureScales;
+use spindrift_core::level::LevelScales;
+use spindrift_core::regression::{Moments, Theta, YUpdate};
+use spindrift_core::traits::{Backend, ImageStages, Regression};
+use spindrift_core::Dims;
+
+/// The wgpu backend: one device, its pipelines and reusable buffers. `Send + Sync`; calls
+/// from several threads are serialised per batch.
+pub struct WgpuBackend {
+    ctx: context::Context,
+}
+
+/// A device buffer of `f32`.
+#[derive(Debug)]
+pub struct WgpuBuffer {
+    buffer: wgpu::Buffer,
+    len: usize,
+}
+
+impl WgpuBuffer {
+    /// The underlying wgpu buffer (at least `4·len` bytes, padded to 16).
+    pub fn raw(&self) -> &wgpu::Buffer {
+        &self.buffer
+    }
+}
+
+impl std::fmt::Debug for WgpuBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WgpuBackend")
+            .field("adapter", &self.ctx.info.name)
+            .field("backend", &self.ctx.info.backend)
+            .finish()
+    }
+}
+
+impl WgpuBackend {
+    /// Opens the first Vulkan adapter (high-performance preferred) and builds every pipeline.
+    /// Shader or pipeline failures are returned as [`WgpuError::Shader`], never panics.
+    pub fn new() -> Result<WgpuBackend, WgpuError> {
+        Ok(Self {
+            ctx: context::Context::new()?,
+        })
+    }
+
+    /// The adapter in use (name, driver, device type).
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.ctx.info
+    }
+
+    /// The wgpu device, for stages that record their own work.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.ctx.device
+    }
+
+    /// Blocks until all submitted work has finished (stages return once their work is
+    /// submitted; read-backs wait by themselves). For timing.
+    pub fn wait(&self) -> Result<(), WgpuError> {
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| WgpuError::Device {
+                reason: e.to_string(),
+            })
+    }
+}
+
+impl Backend for WgpuBackend {
+    type Error = WgpuError;
+    type Buffer = WgpuBuffer;
+
+    fn name(&self) -> &str {
+        &self.ctx.info.name
+    }
+    fn alloc(&self, len: usize) -> Result<WgpuBuffer, WgpuError> {
+        self.alloc_buffer(len)
+    }
+    fn len(&self, buf: &WgpuBuffer) -> usize {
+        buf.len
+    }
+    fn upload(&self, dst: &mut WgpuBuffer, src: &[f32]) -> Result<(), WgpuError> {
+        self.upload_buffer(dst, src)
+    }
+    fn download(&self, src: &WgpuBuffer, dst: &mut [f32]) -> Result<(), WgpuError> {
+        self.download_buffer(src, dst)
+    }
+    fn copy(&self, src: &WgpuBuffer, dst: &mut WgpuBuffer) -> Result<(), WgpuError> {
+        self.copy_buffer(src, dst)
+    }
+    fn fill(&self, dst: &mut WgpuBuffer, value: f32) -> Result<(), WgpuError> {
+        self.fill_buffer(dst, value)
+    }
+}
+
+impl ImageStages for WgpuBackend {
+    fn guided_filter(
+        &self,
+        dims: Dims,
+        input: &WgpuBuffer,
+        radius: u32,
+        eps: f32,
+        out: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        self.guided(dims, input, radius, eps, out)
+    }
+
+    fn surface_features(
+        &self,
+        dims: Dims,
+        depth: &WgpuBuffer,
+        q: [&WgpuBuffer; 3],
+        velocity: Option<(&WgpuBuffer, &WgpuBuffer)>,
+        scales: &FeatureScales,
+        out: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        self.surface(dims, depth, q, velocity, scales, out)
+    }
+
+    fn level_features(
+        &self,
+        dims: Dims,
+        layer: usize,
+        depths: &[&WgpuBuffer],
+        velocities: Option<&[&WgpuBuffer]>,
+        scales: &LevelScales,
+        out: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        self.level(dims, layer, depths, velocities, scales, out)
+    }
+
+    fn blend(
+        &self,
+        dims: Dims,
+        layer: usize,
+        y1: &WgpuBuffer,
+        level: Option<(&WgpuBuffer, &WgpuBuffer)>,
+        omega: [f32; 2],
+        out: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        self.blend_layer(dims, layer, y1, level, omega, out)
+    }
+}
+
+impl Regression for WgpuBackend {
+    fn logistic_moments(
+        &self,
+        dims: Dims,
+        features: &WgpuBuffer,
+        y: &WgpuBuffer,
+        theta: &Theta<f32>,
+        intercept: bool,
+        hessian: bool,
+    ) -> Result<Moments<f32>, WgpuError> {
+        self.moments(dims, features, y, theta, intercept, hessian)
+    }
+
+    fn update_y(
+        &self,
+        dims: Dims,
+        features: &WgpuBuffer,
+        y_prev: &WgpuBuffer,
+        theta: &Theta<f32>,
+        intercept: bool,
+        step: YUpdate<f32>,
+        y: &mut WgpuBuffer,
+    ) -> Result<f32, WgpuError> {
+        self.update(dims, features, y_prev, theta, intercept, step, y)
+    }
+}

@@ -1,0 +1,171 @@
+//! Level features and the final blend (twin of `core::level`, `backend-cpu/src/level.rs`
+//! and `shaders/level.wgsl`). The layers' buffers are copied into one packed buffer on the
+//! device (layer k at k·pixels), so the kernel binds two buffers whatever #D is.
+
+use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::{WgpuBackend, WgpuBuffer, WgpuError};
+use bytemuck::{Pod, Zeroable};
+use spindrift_core::error::check_len;
+use spindrift_core::level::{LevelScales, MAX_LAYERS};
+use spindrift_core::{CoreError, Dims};
+
+/// Uniform parameters of `level::features_main` and `level::blend_main`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub(crate) struct LevelParams {
+    pub pixels: u32,
+    pub layer: u32,
+    pub layers: u32,
+    pub vel_layers: u32,
+    pub depth_scale: f32,
+    pub particle_diameter: f32,
+    pub lambda: f32,
+    pub inv_v_ref: f32,
+    pub has_level: u32,
+    pub omega1: f32,
+    pub omega2: f32,
+    pub one: f32,
+}
+const _: () = assert!(core::mem::size_of::<LevelParams>() == 48);
+
+use Access::{Read, ReadWrite};
+
+pub(crate) const FEATURES: KernelDesc = KernelDesc {
+    stage: "level",
+    entry: "features_main",
+    label: "level::features",
+    storage: &[(1, Read), (2, Read), (3, ReadWrite)],
+};
+pub(crate) const BLEND: KernelDesc = KernelDesc {
+    stage: "level",
+    entry: "blend_main",
+    label: "level::blend",
+    storage: &[(4, Read), (5, Read), (6, Read), (7, ReadWrite)],
+};
+
+fn pixels(dims: Dims) -> Result<u32, CoreError> {
+    u32::try_from(dims.len())
+        .ok()
+        .filter(|&n| n <= u32::MAX / (4 * MAX_LAYERS as u32))
+        .ok_or(CoreError::Capacity {
+            what: "pixels per image",
+            capacity: u32::MAX as usize / (4 * MAX_LAYERS),
+        })
+}
+
+impl WgpuBackend {
+    pub(crate) fn level(
+        &self,
+        dims: Dims,
+        layer: usize,
+        depths: &[&WgpuBuffer],
+        velocities: Option<&[&WgpuBuffer]>,
+        scales: &LevelScales,
+        out: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        let n = dims.len();
+        let nl = depths.len();
+        if nl > MAX_LAYERS || layer == 0 || layer >= nl {
+            return Err(CoreError::InvalidParameter {
+                name: "layer",
+                value: layer as f64,
+            }
+            .into());
+        }
+        for d in depths {
+            check_len("layer depth", n, d.len)?;
+        }
+        if let Some(v) = velocities {
+            check_len("layer velocities", nl, v.len())?;
+            for vi in v {
+                check_len("layer velocity", 4 * n, vi.len)?;
+            }
+        }
+        check_len("level features", 4 * n, out.len)?;
+        if n == 0 {
+            return Ok(());
+        }
+        let np = pixels(dims)?;
+        let px = n as u64 * 4;
+        let mut rec = self.ctx.recorder("level_features");
+        let packed_d = rec.scratch(Scratch::LevelDepths, nl as u64 * px)?;
+        for (k, d) in depths.iter().enumerate() {
+            rec.copy(&d.buffer, 0, &packed_d, k as u64 * px, px);
+        }
+        let packed_v = match velocities {
+            Some(vs) => {
+                let b = rec.scratch(Scratch::LevelVelocities, nl as u64 * 4 * px)?;
+                for (k, v) in vs.iter().enumerate() {
+                    rec.copy(&v.buffer, 0, &b, k as u64 * 4 * px, 4 * px);
+                }
+                b
+            }
+            None => rec.scratch(Scratch::Dummy, 16)?,
+        };
+        let p = LevelParams {
+            pixels: np,
+            layer: layer as u32,
+            layers: nl as u32,
+            vel_layers: if velocities.is_some() { nl as u32 } else { 0 },
+            depth_scale: scales.depth_scale,
+            particle_diameter: scales.particle_diameter,
+            lambda: scales.lambda,
+            inv_v_ref: scales.inv_v_ref,
+            has_level: 0,
+            omega1: 0.0,
+            omega2: 0.0,
+            one: 1.0,
+        };
+        rec.dispatch(
+            K::LevelFeatures,
+            &p,
+            &[&packed_d, &packed_v, &out.buffer],
+            np,
+        )?;
+        rec.submit()
+    }
+
+    pub(crate) fn blend_layer(
+        &self,
+        dims: Dims,
+        layer: usize,
+        y1: &WgpuBuffer,
+        level: Option<(&WgpuBuffer, &WgpuBuffer)>,
+        omega: [f32; 2],
+        out: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        let n = dims.len();
+        check_len("y1", n, y1.len)?;
+        check_len("y", n, out.len)?;
+        if let Some((y2, f)) = level {
+            check_len("y2", n, y2.len)?;
+            check_len("level features", 4 * n, f.len)?;
+        }
+        if n == 0 {
+            return Ok(());
+        }
+        let np = pixels(dims)?;
+        let mut rec = self.ctx.recorder("blend");
+        let dummy = rec.scratch(Scratch::Dummy, 16)?;
+        let (y2, f) = match level {
+            Some((y2, f)) => (&y2.buffer, &f.buffer),
+            None => (&dummy, &dummy),
+        };
+        let p = LevelParams {
+            pixels: np,
+            layer: u32::try_from(layer).unwrap_or(u32::MAX),
+            layers: 0,
+            vel_layers: 0,
+            depth_scale: 0.0,
+            particle_diameter: 0.0,
+            lambda: 0.0,
+            inv_v_ref: 0.0,
+            has_level: level.is_some() as u32,
+            omega1: omega[0],
+            omega2: omega[1],
+            one: 1.0,
+        };
+        rec.dispatch(K::Blend, &p, &[&y1.buffer, y2, f, &out.buffer], np)?;
+        rec.submit()
+    }
+}

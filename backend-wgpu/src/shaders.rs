@@ -1,0 +1,60 @@
+//! The WGSL sources: one file per stage under `shaders/`, each compiled as the shared
+//! prelude `math.wgsl` followed by the stage's file (WGSL has no includes).
+//!
+//! Public so that the naga validation test (no GPU needed) checks exactly what the device
+//! compiles, and that a stage's `Params` struct has the size of its Rust twin.
+
+/// The shared prelude: no-fluid convention, clamps, libm ports, two-float arithmetic.
+pub const MATH: &str = include_str!("../shaders/math.wgsl");
+
+/// A shader stage: its name (the file stem) and its own source.
+#[derive(Clone, Copy, Debug)]
+pub struct Stage {
+    /// File stem under `shaders/`, and the Rust module of its host side.
+    pub name: &'static str,
+    /// The stage's source (without the prelude).
+    pub source: &'static str,
+    /// `size_of` the Rust twin of the stage's uniform `Params` struct.
+    pub params_size: usize,
+}
+
+/// Every stage of this round (depth capture and diffuse particles join here).
+pub const STAGES: [Stage; 5] = [
+    Stage {
+        name: "buffers",
+        source: include_str!("../shaders/buffers.wgsl"),
+        params_size: core::mem::size_of::<crate::buffers::FillParams>(),
+    },
+    Stage {
+        name: "guided",
+        source: include_str!("../shaders/guided.wgsl"),
+        params_size: core::mem::size_of::<crate::guided::GuidedParams>(),
+    },
+    Stage {
+        name: "surface",
+        source: include_str!("../shaders/surface.wgsl"),
+        params_size: core::mem::size_of::<crate::surface::SurfaceParams>(),
+    },
+    Stage {
+        name: "level",
+        source: include_str!("../shaders/level.wgsl"),
+        params_size: core::mem::size_of::<crate::level::LevelParams>(),
+    },
+    Stage {
+        name: "regression",
+        source: include_str!("../shaders/regression.wgsl"),
+        params_size: core::mem::size_of::<crate::regression::RegressionParams>(),
+    },
+];
+
+impl Stage {
+    /// The module the device compiles: the prelude, then the stage.
+    pub fn module_source(&self) -> String {
+        format!("{MATH}\n// ---- {}.wgsl ----\n{}", self.name, self.source)
+    }
+}
+
+/// The stage of a given name.
+pub fn stage(name: &str) -> Option<&'static Stage> {
+    STAGES.iter().find(|s| s.name == name)
+}

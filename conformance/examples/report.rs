@@ -1,0 +1,46 @@
+//! Prints the conformance table: every stage, every backend, mean and max error and ULPs,
+//! against the float64 reference (and wgpu against the CPU), with the tolerance applied.
+//!
+//! `cargo run --release -p spindrift-conformance --features wgpu --example report`
+
+use spindrift_conformance::{suite, table_header};
+use spindrift_cpu::CpuBackend;
+
+fn print(outcomes: &[suite::Outcome]) -> bool {
+    let mut ok = true;
+    for o in outcomes {
+        println!("{}", o.line());
+        ok &= o.passes();
+    }
+    ok
+}
+
+fn main() {
+    let cpu = CpuBackend::new();
+    println!("{}", table_header());
+    #[allow(unused_mut)] // only the wgpu part updates it
+    let mut ok = match suite::all(&cpu, None) {
+        Ok(o) => print(&o),
+        Err(e) => {
+            eprintln!("error: {e}");
+            false
+        }
+    };
+    #[cfg(feature = "wgpu")]
+    match spindrift_wgpu::WgpuBackend::new() {
+        Ok(g) => {
+            eprintln!("adapter: {}", g.adapter_info().name);
+            match suite::all(&g, Some(&cpu)) {
+                Ok(o) => ok &= print(&o),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ok = false;
+                }
+            }
+        }
+        Err(e) => eprintln!("SKIP: {e}"),
+    }
+    if !ok {
+        std::process::exit(1);
+    }
+}
