@@ -21,7 +21,7 @@ use glam::Vec3;
 use serde::Serialize;
 use spindrift_core::analysis::Analyzer;
 use spindrift_core::particles::bulk_count;
-use spindrift_core::traits::Backend;
+use spindrift_core::traits::AnalysisBackend;
 use spindrift_cpu::capture::{capture_frame, CaptureScratch, LayerCapture};
 use spindrift_cpu::diffuse::{
     ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseSystem, DragModel, LayerView, NoSolids,
@@ -166,11 +166,11 @@ pub struct FrameOutput {
 }
 
 /// The simulation and analysis of one scene, frame by frame.
-pub struct Pipeline {
+pub struct Pipeline<B: AnalysisBackend = CpuBackend> {
     scene: Scene,
     solver: FlipSolver,
-    backend: CpuBackend,
-    analyzer: Analyzer<CpuBackend>,
+    backend: B,
+    analyzer: Analyzer<B>,
     scratch: Vec<f32>,
     capture_scratch: CaptureScratch,
     active: Vec<bool>,
@@ -222,13 +222,23 @@ pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
     Ok(c)
 }
 
-impl Pipeline {
-    /// Builds the solver (seeding the fluid) and the analyzer.
+impl Pipeline<CpuBackend> {
+    /// Builds the solver (seeding the fluid) and the analyzer on the CPU backend.
     pub fn new(scene: Scene) -> Result<Self> {
+        Self::with_backend(scene, CpuBackend::new())
+    }
+}
+
+impl<B: AnalysisBackend> Pipeline<B>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
+    /// Builds the solver (seeding the fluid) and the analyzer on `backend` (the FLIP
+    /// solver, the capture and the diffuse stage run on the CPU either way).
+    pub fn with_backend(scene: Scene, backend: B) -> Result<Self> {
         let mut solver = FlipSolver::new(scene.flip, scene.solids.clone(), scene.emitters.clone())
             .map_err(|e| anyhow!("{e}"))?;
         solver.seed(&scene.fluid).map_err(|e| anyhow!("{e}"))?;
-        let backend = CpuBackend::new();
         let dims = scene.capture.dims();
         let analyzer = Analyzer::new(&backend, dims, scene.layers, scene.params, scene.scales)
             .map_err(|e| anyhow!("analysis: {e}"))?;
@@ -468,13 +478,9 @@ pub fn write_ply(path: &Path, pos: &[[f32; 3]], vel: &[[f32; 3]]) -> Result<()> 
 }
 
 pub fn main(a: RunArgs) -> Result<()> {
+    #[cfg(not(feature = "wgpu"))]
     if a.backend == BackendChoice::Wgpu {
-        #[cfg(not(feature = "wgpu"))]
         return Err(crate::backend::wgpu_unavailable());
-        #[cfg(feature = "wgpu")]
-        bail!(
-            "--backend wgpu is not yet supported for run (the simulation runs on the CPU backend)"
-        );
     }
     let mut sets = a.set.clone();
     if let Some(n) = a.frames {
@@ -491,9 +497,28 @@ pub fn main(a: RunArgs) -> Result<()> {
         .output
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
-    let frames = scene.frames;
-    let mut pipe = Pipeline::new(scene)?;
-    std::fs::create_dir_all(&out_dir)
+    match a.backend {
+        BackendChoice::Cpu => run_frames(Pipeline::new(scene)?, &out_dir),
+        BackendChoice::Wgpu => {
+            #[cfg(feature = "wgpu")]
+            {
+                // The analysis runs on the GPU; FLIP, capture and diffuse stay on the CPU.
+                let g = spindrift_wgpu::WgpuBackend::new()?;
+                run_frames(Pipeline::with_backend(scene, g)?, &out_dir)
+            }
+            #[cfg(not(feature = "wgpu"))]
+            Err(crate::backend::wgpu_unavailable())
+        }
+    }
+}
+
+/// Runs every frame of the scene and writes its outputs.
+fn run_frames<B: AnalysisBackend>(mut pipe: Pipeline<B>, out_dir: &Path) -> Result<()>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
+    let frames = pipe.scene().frames;
+    std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let bar = progress_bar(frames as u64);
     let mut log = Vec::<u8>::new();

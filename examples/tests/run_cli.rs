@@ -222,23 +222,65 @@ fn run_seeded_runs_are_bit_identical() {
 }
 
 #[test]
-fn run_backend_wgpu_is_refused_and_writes_nothing() {
+fn run_backend_wgpu_matches_cpu_or_is_refused() {
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("w");
-    let o = spindrift(&[
-        "run",
-        "dam-break",
-        "--frames",
-        "1",
-        "--backend",
-        "wgpu",
-        "--output",
-        out.to_str().unwrap(),
-    ]);
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("wgpu"), "{err}");
-    assert!(!out.exists());
+    let args = |dir: &Path, backend: &'static str| -> Vec<String> {
+        [
+            "run",
+            "dam-break",
+            "--frames",
+            "3",
+            "--backend",
+            backend,
+            "--set",
+            SMALL,
+            "--set",
+            "output.preview=false",
+            "--output",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([dir.to_str().unwrap().to_string()])
+        .collect()
+    };
+    let wa = args(&out, "wgpu");
+    let o = spindrift(&wa.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    if !cfg!(feature = "wgpu") {
+        // Built without the backend: a clear refusal, nothing written.
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("wgpu"), "{err}");
+        assert!(!out.exists());
+        return;
+    }
+    if !o.status.success() {
+        let err = String::from_utf8_lossy(&o.stderr);
+        if std::env::var("CI").as_deref() != Ok("true") && err.contains("adapter") {
+            eprintln!("SKIP: no GPU adapter ({})", err.trim());
+            return;
+        }
+        panic!("run --backend wgpu failed: {err}");
+    }
+    // The analysis on the GPU is bit-identical to the CPU's (conformance), so the whole
+    // run — criterion, seeding, diffuse particles — is too.
+    let cpu = t.path().join("c");
+    let ca = args(&cpu, "cpu");
+    let o = spindrift(&ca.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    assert!(o.status.success());
+    for k in 0..3 {
+        let f = format!("diffuse_{k:04}.ply");
+        assert_eq!(
+            std::fs::read(out.join(&f)).unwrap(),
+            std::fs::read(cpu.join(&f)).unwrap(),
+            "{f}"
+        );
+    }
+    let (sw, sc) = (stats(&out), stats(&cpu));
+    for (a, b) in sw.iter().zip(&sc) {
+        assert_eq!(a["diffuse"], b["diffuse"]);
+        assert_eq!(a["fluid_particles"], b["fluid_particles"]);
+    }
 }
 
 #[test]
