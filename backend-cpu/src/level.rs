@@ -3,8 +3,8 @@
 use crate::CpuError;
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
-use spindrift_core::level::{blend, level_features_at, LevelScales, MAX_LAYERS};
-use spindrift_core::{CoreError, Dims};
+use spindrift_core::level::{blend, check_level_args, level_features_at, LevelScales, MAX_LAYERS};
+use spindrift_core::Dims;
 
 pub(crate) fn level_features(
     dims: Dims,
@@ -14,25 +14,10 @@ pub(crate) fn level_features(
     scales: &LevelScales,
     out: &mut [f32],
 ) -> Result<(), CpuError> {
-    let n = dims.len();
     let nl = depths.len();
-    if nl > MAX_LAYERS || layer == 0 || layer >= nl {
-        return Err(CoreError::InvalidParameter {
-            name: "layer",
-            value: layer as f64,
-        }
-        .into());
-    }
-    for d in depths {
-        check_len("layer depth", n, d.len())?;
-    }
-    if let Some(v) = velocities {
-        check_len("layer velocities", nl, v.len())?;
-        for vi in v {
-            check_len("layer velocity", 4 * n, vi.len())?;
-        }
-    }
-    check_len("level features", 4 * n, out.len())?;
+    check_level_args(dims.len(), layer, depths, velocities, out.len(), |b| {
+        b.len()
+    })?;
     out.par_chunks_mut(4).enumerate().for_each(|(i, o)| {
         let mut d = [0.0f32; MAX_LAYERS];
         let mut v = [[0.0f32; 4]; MAX_LAYERS];

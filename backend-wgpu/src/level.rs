@@ -6,7 +6,7 @@ use crate::context::{Access, KernelDesc, Scratch, K};
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
-use spindrift_core::level::{LevelScales, MAX_LAYERS};
+use spindrift_core::level::{check_level_args, LevelScales, MAX_LAYERS};
 use spindrift_core::{CoreError, Dims};
 
 /// Uniform parameters of `level::features_main` and `level::blend_main`.
@@ -65,23 +65,7 @@ impl WgpuBackend {
     ) -> Result<(), WgpuError> {
         let n = dims.len();
         let nl = depths.len();
-        if nl > MAX_LAYERS || layer == 0 || layer >= nl {
-            return Err(CoreError::InvalidParameter {
-                name: "layer",
-                value: layer as f64,
-            }
-            .into());
-        }
-        for d in depths {
-            check_len("layer depth", n, d.len)?;
-        }
-        if let Some(v) = velocities {
-            check_len("layer velocities", nl, v.len())?;
-            for vi in v {
-                check_len("layer velocity", 4 * n, vi.len)?;
-            }
-        }
-        check_len("level features", 4 * n, out.len)?;
+        check_level_args(n, layer, depths, velocities, out.len, |b| b.len)?;
         if n == 0 {
             return Ok(());
         }

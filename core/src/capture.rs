@@ -67,16 +67,7 @@ impl CaptureParams {
         pixel_size: f32,
         kernel_radius: f32,
     ) -> Result<Self, CoreError> {
-        let pos = |name: &'static str, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(CoreError::InvalidParameter {
-                    name,
-                    value: v as f64,
-                })
-            }
-        };
+        let pos = crate::error::check_positive;
         pos("domain width", lx)?;
         pos("domain depth", lz)?;
         pos("particle_diameter", particle_diameter)?;

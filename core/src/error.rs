@@ -110,3 +110,27 @@ pub fn check_len(what: &'static str, expected: usize, actual: usize) -> Result<(
         })
     }
 }
+
+/// `Ok` for a finite `v ≥ 0`, else [`CoreError::InvalidParameter`] naming `name`.
+pub fn check_nonneg(name: &'static str, v: f32) -> Result<(), CoreError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::InvalidParameter {
+            name,
+            value: v as f64,
+        })
+    }
+}
+
+/// `Ok` for a finite `v > 0`, else [`CoreError::InvalidParameter`] naming `name`.
+pub fn check_positive(name: &'static str, v: f32) -> Result<(), CoreError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::InvalidParameter {
+            name,
+            value: v as f64,
+        })
+    }
+}

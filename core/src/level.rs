@@ -77,6 +77,38 @@ pub fn level_features_at(l: usize, depth: &[f32], vel: &[[f32; 4]], s: &LevelSca
     [x1, x2, x3, 1.0]
 }
 
+/// Checks the arguments of a level-features kernel (every backend's, before it
+/// dispatches): `1 ≤ layer < depths.len() ≤ MAX_LAYERS`, each depth buffer `n` long, the
+/// velocities (if any) one 4-channel buffer per layer, the output 4 channels. `len` reads a
+/// buffer's length, so any backend's buffer type works.
+pub fn check_level_args<T>(
+    n: usize,
+    layer: usize,
+    depths: &[T],
+    velocities: Option<&[T]>,
+    out_len: usize,
+    len: impl Fn(&T) -> usize,
+) -> Result<(), crate::error::CoreError> {
+    use crate::error::{check_len, CoreError};
+    let nl = depths.len();
+    if nl > MAX_LAYERS || layer == 0 || layer >= nl {
+        return Err(CoreError::InvalidParameter {
+            name: "layer",
+            value: layer as f64,
+        });
+    }
+    for d in depths {
+        check_len("layer depth", n, len(d))?;
+    }
+    if let Some(v) = velocities {
+        check_len("layer velocities", nl, v.len())?;
+        for vi in v {
+            check_len("layer velocity", 4 * n, len(vi))?;
+        }
+    }
+    check_len("level features", 4 * n, out_len)
+}
+
 /// The final criterion of layer l: `y = ω1·y1 + ω2·y2`, and `y = y1` on the surface layer
 /// or where the level term is undefined (`level_valid` false). Clamped to [0, 1].
 #[inline]

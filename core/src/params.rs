@@ -176,16 +176,7 @@ impl AnalysisParams {
     /// Rejects values outside the documented ranges. ε may be as small as one likes (even
     /// 0: constant windows then give the input back), but not negative or non-finite.
     pub fn validate(&self) -> Result<(), CoreError> {
-        let nonneg = |name: &'static str, v: f32| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(CoreError::InvalidParameter {
-                    name,
-                    value: v as f64,
-                })
-            }
-        };
+        let nonneg = crate::error::check_nonneg;
         nonneg("eps", self.eps)?;
         nonneg("r", self.r)?;
         nonneg("alpha1", self.alpha1)?;
@@ -246,20 +237,9 @@ impl SceneScales {
             ("depth_scale", self.depth_scale),
             ("v_ref", self.v_ref),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(CoreError::InvalidParameter {
-                    name,
-                    value: v as f64,
-                });
-            }
+            crate::error::check_positive(name, v)?;
         }
-        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
-            return Err(CoreError::InvalidParameter {
-                name: "lambda",
-                value: self.lambda as f64,
-            });
-        }
-        Ok(())
+        crate::error::check_nonneg("lambda", self.lambda)
     }
 }
 

@@ -177,16 +177,7 @@ impl Default for SeedParams {
 impl SeedParams {
     /// Finite, non-negative controls and `y_min ∈ [0, 1)`.
     pub fn validate(&self) -> Result<(), CoreError> {
-        let nonneg = |name: &'static str, v: f32| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(CoreError::InvalidParameter {
-                    name,
-                    value: v as f64,
-                })
-            }
-        };
+        let nonneg = crate::error::check_nonneg;
         nonneg("rate", self.rate)?;
         nonneg("column_pad", self.column_pad)?;
         nonneg("jitter", self.jitter)?;

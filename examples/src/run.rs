@@ -27,7 +27,7 @@ use spindrift_cpu::diffuse::{
     ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseSystem, DragModel, LayerView, NoSolids,
     ProjectedGrid, SceneGeometry, StepInput,
 };
-use spindrift_cpu::flip::FlipSolver;
+use spindrift_cpu::flip::{FlipSolver, StepTimings};
 use spindrift_cpu::CpuBackend;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -127,30 +127,7 @@ pub struct FrameStats {
     /// Push-outs from solids in this frame.
     pub solid_pushouts: u32,
     /// The FLIP update split by stage (ms, summed over the substeps).
-    pub flip_stages: FlipStages,
-}
-
-/// The FLIP stages of a frame (ms).
-#[derive(Serialize, Clone, Copy, Debug, Default, PartialEq)]
-pub struct FlipStages {
-    /// Boundaries: face fractions and solid velocities.
-    pub solids: f64,
-    /// Counting sort by cell.
-    pub sort: f64,
-    /// Emitters and cell classification.
-    pub emit: f64,
-    /// Particle-to-grid.
-    pub p2g: f64,
-    /// Velocity extrapolation.
-    pub extrapolate: f64,
-    /// Pressure projection (assembly, PCG, update).
-    pub pressure: f64,
-    /// The PCG iterations alone.
-    pub pcg: f64,
-    /// Grid-to-particle.
-    pub g2p: f64,
-    /// Advection and collisions.
-    pub advect: f64,
+    pub flip_stages: StepTimings,
 }
 
 /// What one frame produced: the captured layers, the criterion per layer, the stats.
@@ -428,20 +405,7 @@ where
             left_domain: c.left_domain,
             lost_in_solid: c.lost_in_solid,
             solid_pushouts: flip.solid_pushouts,
-            flip_stages: {
-                let t = &flip.timings;
-                FlipStages {
-                    solids: 1e3 * t.solids,
-                    sort: 1e3 * t.sort,
-                    emit: 1e3 * t.emit,
-                    p2g: 1e3 * t.p2g,
-                    extrapolate: 1e3 * t.extrapolate,
-                    pressure: 1e3 * t.pressure,
-                    pcg: 1e3 * t.pcg,
-                    g2p: 1e3 * t.g2p,
-                    advect: 1e3 * t.advect,
-                }
-            },
+            flip_stages: flip.timings.scaled(1e3),
         };
         let out = FrameOutput {
             frame: self.frame,

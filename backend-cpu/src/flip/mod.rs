@@ -220,6 +220,7 @@ pub struct ParticleCounters {
 
 /// Wall-clock seconds per stage of a substep.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct StepTimings {
     /// Boundaries (θ, solid velocities).
     pub solids: f64,
@@ -252,6 +253,20 @@ impl StepTimings {
             + self.pressure
             + self.g2p
             + self.advect
+    }
+    /// Every stage multiplied by `k` (e.g. 1e3 for milliseconds).
+    pub fn scaled(&self, k: f64) -> Self {
+        Self {
+            solids: k * self.solids,
+            sort: k * self.sort,
+            emit: k * self.emit,
+            p2g: k * self.p2g,
+            extrapolate: k * self.extrapolate,
+            pressure: k * self.pressure,
+            pcg: k * self.pcg,
+            g2p: k * self.g2p,
+            advect: k * self.advect,
+        }
     }
     /// The transfers: sort, particle-to-grid, extrapolation and grid-to-particle.
     pub fn transfer(&self) -> f64 {
