@@ -117,7 +117,10 @@ impl SolverConfig {
             },
             SolverKind::Newton => Self {
                 theta_step: ThetaStep::Newton,
-                max_theta_iters: 8,
+                // 8 left the level regression unconverged on the dam break (relative error
+                // 0.13 of y against the tight float64 solve, `spindrift report
+                // error-vs-time`); 16 reaches 2e-6 at the same measured cost.
+                max_theta_iters: 16,
                 ..Self::of(SolverKind::Balanced)
             },
         }

@@ -1,5 +1,7 @@
-//! `spindrift bench`: in-process timings. `bench filter` times the guided filter on a
-//! seeded depth-like image and prints `median_us=<number>` last.
+//! `spindrift bench`: in-process timings. With no subcommand, the paper's Table 1 for the
+//! presets ([`crate::tables`]); `bench table2`, `bench growth`; `bench filter` times the
+//! guided filter on a seeded depth-like image and prints `median_us=<number>` last;
+//! `bench analysis` one layer's analysis on synthetic frames.
 
 use crate::backend::BackendChoice;
 use anyhow::{bail, Result};
@@ -12,6 +14,9 @@ use std::time::Instant;
 pub struct BenchArgs {
     #[command(subcommand)]
     pub what: Option<BenchWhat>,
+    /// Table 1 options (with no subcommand).
+    #[command(flatten)]
+    pub table: crate::tables::TableArgs,
     /// Backend.
     #[arg(long, value_enum, default_value_t = BackendChoice::Cpu, global = true)]
     pub backend: BackendChoice,
@@ -19,6 +24,10 @@ pub struct BenchArgs {
 
 #[derive(clap::Subcommand)]
 pub enum BenchWhat {
+    /// The paper's Table 2: the pouring scene with #D = 1…5 and λ = 1…4·d_p.
+    Table2(crate::tables::TableArgs),
+    /// Growth of the analysis with pixels and #D, and of the guided filter with r (CPU).
+    Growth(crate::tables::GrowthArgs),
     /// Time the guided filter.
     Filter {
         #[arg(long, default_value_t = 288)]
@@ -86,7 +95,14 @@ pub fn median(mut v: Vec<f64>) -> f64 {
 
 pub fn main(a: BenchArgs) -> Result<()> {
     match a.what {
-        Some(BenchWhat::Filter { mut width, mut height, radius, eps, repeat, input }) => {
+        Some(BenchWhat::Filter {
+            mut width,
+            mut height,
+            radius,
+            eps,
+            repeat,
+            input,
+        }) => {
             let img = match input {
                 Some(p) => {
                     let a = crate::io::read_npy(&p)?;
@@ -110,7 +126,9 @@ pub fn main(a: BenchArgs) -> Result<()> {
                     spindrift_cpu::guided::guided_filter(dims, &img, radius, eps as f64, &mut out)?;
                     for _ in 0..repeat {
                         let t = Instant::now();
-                        spindrift_cpu::guided::guided_filter(dims, &img, radius, eps as f64, &mut out)?;
+                        spindrift_cpu::guided::guided_filter(
+                            dims, &img, radius, eps as f64, &mut out,
+                        )?;
                         times.push(t.elapsed().as_secs_f64() * 1e6);
                     }
                 }
@@ -135,14 +153,22 @@ pub fn main(a: BenchArgs) -> Result<()> {
                     return Err(crate::backend::wgpu_unavailable());
                 }
             }
-            println!("guided filter {width}x{height} r={radius} eps={eps} backend={:?} repeat={repeat}", a.backend);
+            println!(
+                "guided filter {width}x{height} r={radius} eps={eps} backend={:?} repeat={repeat}",
+                a.backend
+            );
             println!("median_us={:.1}", median(times));
             Ok(())
         }
-        Some(BenchWhat::Analysis { width, height, repeat, solver }) => {
-            bench_analysis(a.backend, width, height, repeat, &solver)
-        }
-        None => bail!("`spindrift bench` (the Table 1 report) needs the simulation; use `spindrift bench filter` or `spindrift bench analysis`"),
+        Some(BenchWhat::Analysis {
+            width,
+            height,
+            repeat,
+            solver,
+        }) => bench_analysis(a.backend, width, height, repeat, &solver),
+        Some(BenchWhat::Table2(t)) => crate::tables::table2(a.backend, &t),
+        Some(BenchWhat::Growth(g)) => crate::tables::growth(&g),
+        None => crate::tables::table1(a.backend, &a.table),
     }
 }
 

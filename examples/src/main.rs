@@ -10,8 +10,10 @@ mod bench;
 mod filter;
 mod io;
 mod preview;
+mod report;
 mod run;
 mod scene;
+mod tables;
 
 #[derive(Parser)]
 #[command(
@@ -34,6 +36,8 @@ enum Cmd {
     Run(run::RunArgs),
     /// Benchmarks (`spindrift bench filter …` for the guided filter).
     Bench(bench::BenchArgs),
+    /// Reports (`spindrift report error-vs-time`).
+    Report(report::ReportArgs),
     /// List the presets, or print one as TOML.
     Presets(scene::PresetsArgs),
 }
@@ -66,6 +70,9 @@ fn main() {
         Cmd::Run(a) => run::main(a),
         Cmd::Bench(a) => bench::main(a),
         Cmd::Presets(a) => scene::presets_main(a),
+        Cmd::Report(a) => match a.what {
+            report::ReportWhat::ErrorVsTime(a) => report::main(a),
+        },
     };
     if let Err(e) = r {
         // One line: the error and its causes.

@@ -1,0 +1,252 @@
+//! `spindrift bench` (Tables 1 and 2, growth) and `spindrift report error-vs-time` at
+//! reduced sizes (issue 6): the outputs exist, are well formed and say what they must;
+//! bad arguments fail with one line and write nothing.
+
+use std::process::{Command, Output};
+
+fn spindrift(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spindrift"))
+        .args(args)
+        .output()
+        .expect("spawn spindrift")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = spindrift(args);
+    assert!(
+        o.status.success(),
+        "spindrift {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn fails(args: &[&str]) -> String {
+    let o = spindrift(args);
+    assert!(!o.status.success(), "spindrift {args:?} should fail");
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(err.trim().lines().count(), 1, "one line expected: {err}");
+    err
+}
+
+const SMALL: &str = "domain.cells=[24,16,12]";
+
+#[test]
+fn table1_reports_every_stage_the_scene_runs() {
+    let t = tempfile::tempdir().unwrap();
+    let csv = t.path().join("t1.csv");
+    let out = ok(&[
+        "bench",
+        "--presets",
+        "dam-break",
+        "--set",
+        SMALL,
+        "--frames",
+        "2",
+        "--warmup",
+        "1",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(out.contains("Table 1"), "{out}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    let head: Vec<&str> = lines[0].split(',').collect();
+    let row: Vec<&str> = lines[1].split(',').collect();
+    assert_eq!(
+        head,
+        [
+            "scene", "#FP", "GR", "#DPM", "DBR", "FLIP", "AN", "DP", "Other", "#D", "λ/d_p", "AND",
+            "ANL", "DPP"
+        ]
+    );
+    assert_eq!(row.len(), head.len());
+    let col = |name: &str| row[head.iter().position(|h| *h == name).unwrap()];
+    assert_eq!(col("scene"), "dam-break");
+    assert_eq!(col("GR"), "24×16×12");
+    assert_eq!(col("DBR"), "72×36");
+    assert_eq!(col("#D"), "4");
+    assert_eq!(col("λ/d_p"), "3.0");
+    // #D = 4 with whitewater: every stage ran and took time.
+    for stage in ["FLIP", "AN", "DP", "AND", "ANL", "DPP"] {
+        let v: f64 = col(stage)
+            .parse()
+            .unwrap_or_else(|_| panic!("{stage}: {}", col(stage)));
+        assert!(v > 0.0, "{stage} = {v}");
+    }
+    // AND covers four layers' AN.
+    let (an, and_): (f64, f64) = (col("AN").parse().unwrap(), col("AND").parse().unwrap());
+    assert!(and_ >= an, "AND {and_} < AN {an}");
+}
+
+#[test]
+fn table1_marks_stages_a_single_layer_scene_does_not_run() {
+    let out = ok(&[
+        "bench",
+        "--presets",
+        "dam-break",
+        "--set",
+        SMALL,
+        "--set",
+        "analysis.layers=1",
+        "--set",
+        "diffuse.enabled=false",
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+    ]);
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("dam-break"))
+        .unwrap();
+    let cells: Vec<&str> = row.split_whitespace().collect();
+    // DP, λ, AND, ANL, DPP are not run: printed as dashes.
+    assert_eq!(cells.iter().filter(|c| **c == "–").count(), 5, "{row}");
+}
+
+#[test]
+fn bench_errors_are_one_line_and_write_nothing() {
+    let t = tempfile::tempdir().unwrap();
+    let csv = t.path().join("t.csv");
+    let c = csv.to_str().unwrap();
+    let e = fails(&["bench", "--presets", "no-such-scene", "--csv", c]);
+    assert!(e.contains("no-such-scene"), "{e}");
+    fails(&["bench", "--frames", "0", "--csv", c]);
+    fails(&["bench", "table2", "--frames", "0", "--csv", c]);
+    fails(&["bench", "growth", "--repeat", "0", "--csv", c]);
+    assert!(!csv.exists());
+}
+
+#[test]
+fn growth_prints_three_tables_and_writes_csv() {
+    let t = tempfile::tempdir().unwrap();
+    let csv = t.path().join("g.csv");
+    let out = ok(&[
+        "bench",
+        "growth",
+        "--repeat",
+        "1",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.contains("against pixels") && out.contains("against #D") && out.contains("against r")
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.iter().filter(|r| r[0] == "pixels").count(), 4);
+    assert_eq!(rows.iter().filter(|r| r[0] == "layers").count(), 5);
+    assert_eq!(rows.iter().filter(|r| r[0] == "radius").count(), 8);
+    for r in &rows {
+        let ms: f64 = r[2].parse().unwrap();
+        assert!(ms.is_finite() && ms > 0.0, "{r:?}");
+    }
+}
+
+/// Parsed `error_vs_time.csv`.
+struct Report {
+    head: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Report {
+    fn get(&self, setting: &str, stage: &str, col: &str) -> f64 {
+        let c = self.head.iter().position(|h| h == col).unwrap();
+        let r = self
+            .rows
+            .iter()
+            .find(|r| r[1].trim_matches('"') == setting && r[2] == stage)
+            .unwrap_or_else(|| panic!("no row {setting}/{stage}"));
+        r[c].parse().unwrap()
+    }
+}
+
+#[test]
+fn error_vs_time_report_measures_what_it_claims() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("evt");
+    ok(&[
+        "report",
+        "error-vs-time",
+        "--set",
+        SMALL,
+        "--set",
+        "analysis.mu=1",
+        "--start",
+        "24",
+        "--frames",
+        "3",
+        "--repeat",
+        "1",
+        "--output",
+        dir.to_str().unwrap(),
+    ]);
+    let svg = std::fs::read_to_string(dir.join("error_vs_time.svg")).unwrap();
+    assert!(
+        svg.contains("<svg") && svg.contains("Pareto front"),
+        "not an SVG plot"
+    );
+    let text = std::fs::read_to_string(dir.join("error_vs_time.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    let rep = Report { head, rows };
+    // The per-pixel stages against float64 given the same input: float32 rounding only.
+    assert!(rep.get("filter", "filter", "max_abs") < 1e-6);
+    assert!(rep.get("features", "features", "max_abs") < 1e-3);
+    // Every whole-step row has a time; the errors are finite or NaN (blank reference) and
+    // y stays in [0, 1].
+    for r in &rep.rows {
+        let ms: f64 = r[4].parse().unwrap();
+        assert!(ms > 0.0, "{r:?}");
+        let max_abs: f64 = r[6].parse().unwrap();
+        assert!((0.0..=1.0).contains(&max_abs), "{r:?}");
+    }
+    // Tighter θ tolerances are at least as close to the tight reference (within float32
+    // noise), and tolerance 1e-7 is close.
+    let e = |s: &str| rep.get(s, "analysis", "max_abs");
+    assert!(e("newton tol_grad=1e-7") <= e("newton tol_grad=1e-2") + 1e-5);
+    assert!(
+        e("newton tol_grad=1e-7") < 1e-3,
+        "{}",
+        e("newton tol_grad=1e-7")
+    );
+    // Exactly one Pareto front, non-empty.
+    let pc = rep.head.iter().position(|h| h == "pareto").unwrap();
+    assert!(rep.rows.iter().any(|r| r[pc] == "true"));
+}
+
+#[test]
+fn error_vs_time_bad_arguments_write_nothing() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("evt");
+    let d = dir.to_str().unwrap();
+    fails(&["report", "error-vs-time", "--frames", "0", "--output", d]);
+    fails(&[
+        "report",
+        "error-vs-time",
+        "--finest",
+        "0.1",
+        "--set",
+        SMALL,
+        "--output",
+        d,
+    ]);
+    fails(&[
+        "report",
+        "error-vs-time",
+        "--scene",
+        "no-such",
+        "--output",
+        d,
+    ]);
+    assert!(!dir.exists());
+}
