@@ -7,8 +7,11 @@ use clap::{Parser, Subcommand};
 mod analyze;
 mod backend;
 mod bench;
+mod enhance;
+mod enhancer;
 mod filter;
 mod io;
+mod ply;
 mod preview;
 mod report;
 mod run;
@@ -34,6 +37,8 @@ enum Cmd {
     Analyze(analyze::AnalyzeArgs),
     /// Simulate a scene (TOML file or preset).
     Run(run::RunArgs),
+    /// Spray, foam and bubbles for particle files from any simulator (PLY or .npy).
+    Enhance(enhance::EnhanceArgs),
     /// Benchmarks (`spindrift bench filter …` for the guided filter).
     Bench(bench::BenchArgs),
     /// Reports (`spindrift report error-vs-time`).
@@ -68,6 +73,7 @@ fn main() {
         Cmd::Filter(a) => filter::main(a),
         Cmd::Analyze(a) => analyze::main(a),
         Cmd::Run(a) => run::main(a),
+        Cmd::Enhance(a) => enhance::main(a),
         Cmd::Bench(a) => bench::main(a),
         Cmd::Presets(a) => scene::presets_main(a),
         Cmd::Report(a) => match a.what {

@@ -493,9 +493,8 @@ where
             times.push(t.elapsed().as_secs_f64() * 1e3);
         }
         let an = &mut copies[0];
-        for l in 0..s.layers {
+        for (l, (depth, _)) in f.iter().enumerate().take(s.layers) {
             b.download(an.y(l), &mut y)?;
-            let depth = &f[l].0;
             let yr = &reference.ys[k][l * rd.len()..(l + 1) * rd.len()];
             let rdepth = &reference.res.frames[k][l].0;
             for i in 0..n {
@@ -809,6 +808,8 @@ fn plot(rows: &[Row]) -> Result<String> {
             .configure_mesh()
             .x_desc("median ms per frame (AN of each layer + ANL)")
             .y_desc("relative L2 error of y vs float64 (tight)")
+        .x_label_formatter(&|v| format!("{v}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(|e| fail(&e))?;
         let groups = [
@@ -838,7 +839,7 @@ fn plot(rows: &[Row]) -> Result<String> {
                     Text::new(
                         format!("{} [{}]", r.setting, r.backend),
                         (r.ms, e(r)),
-                        ("sans-serif", 11).into_font().color(&BLACK),
+                        ("sans-serif", 10).into_font().color(&BLACK),
                     )
                 }))
                 .map_err(|e| fail(&e))?;

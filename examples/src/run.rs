@@ -1,10 +1,10 @@
 //! `spindrift run SCENE.toml|PRESET`: simulates a scene (SPEC §1 and §5).
 //!
-//! Per frame: the FLIP update (CFL substeps), depth capture of #D layers with peeling
-//! between them, then the analysis through `spindrift_core::analysis::Analyzer` on the CPU
-//! backend (`set_layer` and `analyze_layer` per layer, `analyze_levels`, `end_frame`).
+//! Per frame: the FLIP update (CFL substeps), then the [`Enhancer`] over the solver's
+//! particles: depth capture of #D layers with peeling between them, the analysis through
+//! `spindrift_core::analysis::Analyzer`, and the diffuse stage.
 //! [`Pipeline::step_frame`] returns a [`FrameOutput`] that keeps each layer's depth,
-//! velocity and final criterion y for the diffuse-seeding stage.
+//! velocity and final criterion y.
 //!
 //! Outputs, each written atomically (a temporary name renamed into place):
 //! `stats.jsonl` (one object per frame, rewritten whole after each frame), binary
@@ -14,18 +14,20 @@
 //! writes nothing.
 
 use crate::backend::BackendChoice;
-use crate::io::{finite_range, heat_map_png, write_atomic};
+use crate::enhancer::{
+    write_diffuse_ply, write_frame_preview, write_heat_maps, Enhancer, EnhancerConfig, StatsLog,
+};
+use crate::io::write_atomic;
 use crate::scene::{self, Scene};
 use anyhow::{anyhow, bail, Context, Result};
 use glam::Vec3;
 use serde::Serialize;
-use spindrift_core::analysis::Analyzer;
 use spindrift_core::particles::bulk_count;
 use spindrift_core::traits::AnalysisBackend;
-use spindrift_cpu::capture::{capture_frame, CaptureScratch, LayerCapture};
+use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
-    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseSystem, DragModel, LayerView, NoSolids,
-    ProjectedGrid, SceneGeometry, StepInput,
+    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseSystem, DragModel, NoSolids,
+    ProjectedGrid, SceneGeometry,
 };
 use spindrift_cpu::flip::{FlipSolver, StepTimings};
 use spindrift_cpu::CpuBackend;
@@ -55,17 +57,7 @@ pub struct RunArgs {
     pub set: Vec<String>,
 }
 
-/// Diffuse particle counts per class (zeros
-/// until then).
-#[derive(Serialize, Clone, Copy, Debug, Default, PartialEq)]
-pub struct DiffuseCounts {
-    /// Spray.
-    pub spray: u64,
-    /// Foam.
-    pub foam: u64,
-    /// Bubbles.
-    pub bubble: u64,
-}
+pub use crate::enhancer::DiffuseCounts;
 
 /// One line of `stats.jsonl`. Stage times in milliseconds, named as in Table 1 (0 for a
 /// stage the scene does not run): `an` the analysis of layer 0, `and` of all layers (0 for
@@ -142,17 +134,12 @@ pub struct FrameOutput {
     pub stats: FrameStats,
 }
 
-/// The simulation and analysis of one scene, frame by frame.
+/// The simulation of one scene, frame by frame: the FLIP solver, then the [`Enhancer`]
+/// (capture, peeling, analysis, diffuse stage) over the solver's particles.
 pub struct Pipeline<B: AnalysisBackend = CpuBackend> {
     scene: Scene,
     solver: FlipSolver,
-    backend: B,
-    analyzer: Analyzer<B>,
-    scratch: Vec<f32>,
-    capture_scratch: CaptureScratch,
-    active: Vec<bool>,
-    frame: u32,
-    diffuse: Option<DiffuseSystem>,
+    enhancer: Enhancer<B>,
 }
 
 /// The solver's solids as a collider for the diffuse particles.
@@ -199,6 +186,37 @@ pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
     Ok(c)
 }
 
+/// The enhancer's configuration of a scene: its camera, layers, analysis and (when
+/// `[diffuse] enabled`) the diffuse system over the domain `[0, size]`.
+pub fn enhancer_config(s: &Scene) -> Result<EnhancerConfig> {
+    let diffuse = if s.diffuse_enabled {
+        let cp = &s.capture;
+        let geometry = SceneGeometry {
+            domain: Aabb::new(Vec3::ZERO, Vec3::from_array(s.flip.grid.size())),
+            grid: ProjectedGrid {
+                dims: cp.dims(),
+                origin_x: 0.0,
+                origin_z: 0.0,
+                pixel_size: cp.pixel_size,
+                camera_y: cp.camera_y,
+            },
+            particle_diameter: s.particle_diameter,
+        };
+        Some((diffuse_config(s)?, geometry))
+    } else {
+        None
+    };
+    Ok(EnhancerConfig {
+        capture: s.capture,
+        layers: s.layers,
+        lambda: s.lambda,
+        params: s.params,
+        scales: s.scales,
+        fps: s.fps,
+        diffuse,
+    })
+}
+
 impl Pipeline<CpuBackend> {
     /// Builds the solver (seeding the fluid) and the analyzer on the CPU backend.
     pub fn new(scene: Scene) -> Result<Self> {
@@ -216,40 +234,11 @@ where
         let mut solver = FlipSolver::new(scene.flip, scene.solids.clone(), scene.emitters.clone())
             .map_err(|e| anyhow!("{e}"))?;
         solver.seed(&scene.fluid).map_err(|e| anyhow!("{e}"))?;
-        let dims = scene.capture.dims();
-        let analyzer = Analyzer::new(&backend, dims, scene.layers, scene.params, scene.scales)
-            .map_err(|e| anyhow!("analysis: {e}"))?;
-        let diffuse = if scene.diffuse_enabled {
-            let cp = &scene.capture;
-            let size = scene.flip.grid.size();
-            let geometry = SceneGeometry {
-                domain: Aabb::new(Vec3::ZERO, Vec3::from_array(size)),
-                grid: ProjectedGrid {
-                    dims,
-                    origin_x: 0.0,
-                    origin_z: 0.0,
-                    pixel_size: cp.pixel_size,
-                    camera_y: cp.camera_y,
-                },
-                particle_diameter: scene.particle_diameter,
-            };
-            Some(
-                DiffuseSystem::new(diffuse_config(&scene)?, geometry)
-                    .map_err(|e| anyhow!("diffuse: {e}"))?,
-            )
-        } else {
-            None
-        };
+        let enhancer = Enhancer::with_backend(enhancer_config(&scene)?, backend)?;
         Ok(Self {
-            diffuse,
-            scratch: vec![0.0; 4 * dims.len()],
             scene,
             solver,
-            backend,
-            analyzer,
-            capture_scratch: CaptureScratch::default(),
-            active: Vec::new(),
-            frame: 0,
+            enhancer,
         })
     }
 
@@ -260,7 +249,7 @@ where
 
     /// The diffuse system (None when `[diffuse] enabled = false`).
     pub fn diffuse(&self) -> Option<&DiffuseSystem> {
-        self.diffuse.as_ref()
+        self.enhancer.diffuse()
     }
 
     /// The solver.
@@ -268,106 +257,26 @@ where
         &self.solver
     }
 
-    /// Runs one frame: FLIP, capture and peeling, analysis.
+    /// Runs one frame: FLIP, then capture and peeling, analysis and the diffuse stage.
     pub fn step_frame(&mut self) -> Result<FrameOutput> {
         let s = &self.scene;
-        let b = &self.backend;
+        let frame = self.enhancer.frame();
         let clock = Instant::now();
         let flip = self
             .solver
             .advance_frame((1.0 / s.fps) as f32)
-            .map_err(|e| anyhow!("frame {}: {e}", self.frame))?;
+            .map_err(|e| anyhow!("frame {frame}: {e}"))?;
         let flip_ms = ms(clock);
-        let (layers, ct) = capture_frame(
-            &s.capture,
-            self.solver.positions(),
-            self.solver.velocities(),
-            s.layers,
-            s.lambda,
-            &mut self.capture_scratch,
-            &mut self.active,
-        );
-        let multi = s.layers > 1;
-        let (mut an, mut and_) = (0.0, 0.0);
-        for (l, layer) in layers.iter().enumerate() {
-            let clock = Instant::now();
-            self.analyzer.set_layer(
-                b,
-                l,
-                &layer.depth,
-                Some(&layer.velocity),
-                &mut self.scratch,
-            )?;
-            self.analyzer.analyze_layer(b, l)?;
-            let t = ms(clock);
-            if l == 0 {
-                an = t;
-            }
-            and_ += t;
-        }
-        let clock = Instant::now();
-        self.analyzer.analyze_levels(b)?;
-        let anl = if multi { ms(clock) } else { 0.0 };
-        let npx = s.capture.dims().len();
-        let mut y = Vec::with_capacity(layers.len());
-        for l in 0..layers.len() {
-            let mut v = vec![0.0f32; npx];
-            b.download(self.analyzer.y(l), &mut v)?;
-            y.push(v);
-        }
-        self.analyzer.end_frame(b)?;
-        // Diffuse materials (paper §5): seeded from y_All, classified, advected. The frame
-        // is split into diffuse steps short enough for the emission to stay linear in dt.
-        let mut dstats = (DiffuseCounts::default(), 0u32, 0.0f64);
-        if let Some(sys) = self.diffuse.as_mut() {
-            let clock = Instant::now();
-            // Zero-copy views: [f32; 3] and glam's Vec3 are both 12-byte Pod.
-            let fluid_pos: &[Vec3] = bytemuck::cast_slice(self.solver.positions());
-            let fluid_vel: &[Vec3] = bytemuck::cast_slice(self.solver.velocities());
-            let views: Vec<LayerView<'_>> = layers
-                .iter()
-                .zip(&y)
-                .map(|(l, y)| LayerView {
-                    depth_world: &l.depth,
-                    velocity: &l.velocity,
-                    y,
-                })
-                .collect();
-            let frame_dt = (1.0 / s.fps) as f32;
-            let n = (frame_dt / sys.max_invariant_dt()).ceil().max(1.0) as u32;
-            let no_solids = NoSolids;
-            let solids = SolverSolids(&self.solver);
-            let collider: &dyn Collider = if s.solids.is_empty() {
-                &no_solids
-            } else {
-                &solids
-            };
-            let mut st = None;
-            let mut dropped = 0;
-            for _ in 0..n {
-                let r = sys
-                    .step(&StepInput {
-                        fluid_positions: fluid_pos,
-                        fluid_velocities: fluid_vel,
-                        layers: &views,
-                        dt: frame_dt / n as f32,
-                        collider,
-                    })
-                    .map_err(|e| anyhow!("frame {}: diffuse: {e}", self.frame))?;
-                dropped += r.dropped_seeds;
-                st = Some(r);
-            }
-            let counts = st.map(|r| r.counts).unwrap_or_default();
-            dstats = (
-                DiffuseCounts {
-                    spray: counts.spray as u64,
-                    foam: counts.foam as u64,
-                    bubble: counts.bubble as u64,
-                },
-                dropped,
-                ms(clock),
-            );
-        }
+        let no_solids = NoSolids;
+        let solids = SolverSolids(&self.solver);
+        let collider: &dyn Collider = if s.solids.is_empty() {
+            &no_solids
+        } else {
+            &solids
+        };
+        let e =
+            self.enhancer
+                .process(self.solver.positions(), self.solver.velocities(), collider)?;
         let c = self.solver.counters();
         let floor = 2.0 * s.particle_diameter;
         let front_x = self
@@ -377,44 +286,43 @@ where
             .filter(|p| p[1] <= floor)
             .map(|p| p[0])
             .reduce(f32::max);
+        let t = e.times;
         let stats = FrameStats {
-            frame: self.frame,
+            frame,
             time: self.solver.time(),
             fluid_particles: self.solver.particle_count(),
-            diffuse: dstats.0,
-            dropped_seeds: dstats.1 as u64,
+            diffuse: e.diffuse,
+            dropped_seeds: e.dropped_seeds,
             max_speed: self.solver.max_speed(),
             front_x,
             layers: s.layers,
             flip: flip_ms,
-            an,
+            an: t.an,
             // DP: the whole diffuse stage; DPP: the same when it seeds from peeled layers.
-            dp: dstats.2,
-            and_: if multi { and_ } else { 0.0 },
-            anl,
-            dpp: if multi { dstats.2 } else { 0.0 },
-            capture: 1e3 * ct.capture,
-            peel: 1e3 * ct.peel,
+            dp: t.dp,
+            and_: t.and_,
+            anl: t.anl,
+            dpp: t.dpp,
+            capture: t.capture,
+            peel: t.peel,
             substeps: flip.substeps,
             pcg_iterations: flip.pcg_iterations,
             pcg_max_iterations: flip.pcg_max_iterations,
             pcg_residual: flip.pcg_max_residual,
             pressure_cells: flip.pressure_cells,
-            fluid_pixels: layers.iter().map(|l| l.fluid_pixels()).collect(),
+            fluid_pixels: e.layers.iter().map(|l| l.fluid_pixels()).collect(),
             emitted: c.emitted,
             left_domain: c.left_domain,
             lost_in_solid: c.lost_in_solid,
             solid_pushouts: flip.solid_pushouts,
             flip_stages: flip.timings.scaled(1e3),
         };
-        let out = FrameOutput {
-            frame: self.frame,
-            layers,
-            y,
+        Ok(FrameOutput {
+            frame,
+            layers: e.layers,
+            y: e.y,
             stats,
-        };
-        self.frame += 1;
-        Ok(out)
+        })
     }
 }
 
@@ -485,12 +393,13 @@ where
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let bar = progress_bar(frames as u64);
-    let mut log = Vec::<u8>::new();
+    let mut log = StatsLog::new(out_dir);
     for _ in 0..frames {
         let fo = pipe.step_frame()?;
         let f = fo.frame;
         let s = pipe.scene();
-        if s.output.ply && f.is_multiple_of(s.output.ply_every) {
+        let ply_now = s.output.ply && f.is_multiple_of(s.output.ply_every);
+        if ply_now {
             write_ply(
                 &out_dir.join(format!("fluid_{f:04}.ply")),
                 pipe.solver().positions(),
@@ -498,57 +407,20 @@ where
             )?;
         }
         if let Some(sys) = pipe.diffuse() {
-            if s.output.ply && f.is_multiple_of(s.output.ply_every) {
-                write_atomic(&out_dir.join(ply_file_name(f)), |file| {
-                    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-                    sys.write_ply(&mut w)?;
-                    w.flush()?;
-                    Ok(())
-                })?;
+            if ply_now {
+                write_diffuse_ply(&out_dir.join(ply_file_name(f)), sys, Vec3::ZERO)?;
             }
             if s.output.preview {
-                let size = pipe.solver().grid().size();
-                crate::preview::write_preview(
+                write_frame_preview(
                     &out_dir.join(format!("preview_{f:04}.png")),
-                    size,
+                    pipe.solver().grid().size(),
                     pipe.solver().positions(),
-                    sys.positions()
-                        .zip(sys.classes())
-                        .map(|(p, c)| (p.to_array(), c)),
+                    sys,
                 )?;
             }
         }
-        if s.output.heatmaps_at(f) {
-            let dims = s.capture.dims();
-            let (w, h) = (dims.width as usize, dims.height as usize);
-            for (l, layer) in fo.layers.iter().enumerate() {
-                let mask = |i: usize| layer.depth[i].is_finite();
-                let (lo, hi) = finite_range(&layer.depth, &mask);
-                heat_map_png(
-                    &out_dir.join(format!("depth_L{l}_{f:04}.png")),
-                    w,
-                    h,
-                    &layer.depth,
-                    &mask,
-                    lo,
-                    hi,
-                )?;
-                heat_map_png(
-                    &out_dir.join(format!("y_L{l}_{f:04}.png")),
-                    w,
-                    h,
-                    &fo.y[l],
-                    &mask,
-                    0.0,
-                    1.0,
-                )?;
-            }
-        }
-        serde_json::to_writer(&mut log, &fo.stats)?;
-        log.push(b'\n');
-        write_atomic(&out_dir.join("stats.jsonl"), |file| {
-            Ok(file.write_all(&log)?)
-        })?;
+        write_heat_maps(out_dir, &s.output, &s.capture, f, &fo.layers, &fo.y)?;
+        log.push(&fo.stats)?;
         bar.set_message(format!(
             "{} particles, flip {:.0} ms",
             fo.stats.fluid_particles, fo.stats.flip
@@ -560,7 +432,7 @@ where
 }
 
 /// A progress bar on stderr, hidden when stderr is not a terminal.
-fn progress_bar(n: u64) -> indicatif::ProgressBar {
+pub(crate) fn progress_bar(n: u64) -> indicatif::ProgressBar {
     use std::io::IsTerminal;
     if !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();

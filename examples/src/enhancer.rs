@@ -1,0 +1,368 @@
+//! The post-simulation half of the pipeline, shared by `spindrift run` and `spindrift
+//! enhance`: depth capture of #D layers with peeling between them, the analysis through
+//! `spindrift_core::analysis::Analyzer` (`set_layer`/`analyze_layer` per layer,
+//! `analyze_levels`, `end_frame`), and the diffuse stage (seeding from y_All,
+//! classification, advection) — everything that needs only the fluid particles of a frame,
+//! never the solver that moved them (paper §5: "applicable for all particle-based
+//! simulation methods").
+//!
+//! [`Enhancer::process`] takes one frame's particle positions and velocities; `run` calls
+//! it after each FLIP frame with the solver's particles, `enhance` with particles read from
+//! files. The output helpers below (diffuse PLY, preview, heat maps, `stats.jsonl`) are
+//! the ones both commands write with, each file atomically.
+
+use crate::io::{finite_range, heat_map_png, write_atomic};
+use crate::scene::OutputDef;
+use anyhow::{anyhow, Result};
+use glam::Vec3;
+use serde::Serialize;
+use spindrift_core::analysis::Analyzer;
+use spindrift_core::capture::CaptureParams;
+use spindrift_core::traits::AnalysisBackend;
+use spindrift_core::{AnalysisParams, SceneScales};
+use spindrift_cpu::capture::{capture_frame, CaptureScratch, LayerCapture};
+use spindrift_cpu::diffuse::{
+    Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, LayerView, SceneGeometry, StepInput,
+};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Diffuse particle counts per class (zeros while the diffuse stage is off).
+#[derive(Serialize, Clone, Copy, Debug, Default, PartialEq)]
+pub struct DiffuseCounts {
+    /// Spray.
+    pub spray: u64,
+    /// Foam.
+    pub foam: u64,
+    /// Bubbles.
+    pub bubble: u64,
+}
+
+/// What the enhancer needs to know about the scene.
+#[derive(Clone, Copy, Debug)]
+pub struct EnhancerConfig {
+    /// The depth camera (origin at world (0, 0, 0): callers translate their particles).
+    pub capture: CaptureParams,
+    /// #D.
+    pub layers: usize,
+    /// λ, world units.
+    pub lambda: f32,
+    /// Analysis parameters.
+    pub params: AnalysisParams,
+    /// Analysis scales.
+    pub scales: SceneScales,
+    /// Frames per second: one [`Enhancer::process`] advances the diffuse particles by 1/fps.
+    pub fps: f64,
+    /// The diffuse stage (None: capture and analysis only).
+    pub diffuse: Option<(DiffuseConfig, SceneGeometry)>,
+}
+
+/// Milliseconds per stage of one frame, named as in Table 1 (0 for a stage not run).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Analysis of layer 0.
+    pub an: f64,
+    /// Analysis of all layers (0 for #D = 1).
+    pub and_: f64,
+    /// Level analysis (0 for #D = 1).
+    pub anl: f64,
+    /// The whole diffuse stage.
+    pub dp: f64,
+    /// The same when it seeds from peeled layers (0 for #D = 1).
+    pub dpp: f64,
+    /// Depth and velocity capture of all layers.
+    pub capture: f64,
+    /// Peeling.
+    pub peel: f64,
+}
+
+/// What one frame produced.
+pub struct Enhanced {
+    /// The captured layers (depth, velocity).
+    pub layers: Vec<LayerCapture>,
+    /// The final criterion y per layer (0 where there is no fluid).
+    pub y: Vec<Vec<f32>>,
+    /// Living diffuse particles per class after the frame.
+    pub diffuse: DiffuseCounts,
+    /// Seeds dropped in the frame because the pool was full.
+    pub dropped_seeds: u64,
+    /// Stage timings.
+    pub times: StageTimes,
+}
+
+/// Capture, peeling, analysis and the diffuse stage of a sequence of particle frames.
+pub struct Enhancer<B: AnalysisBackend> {
+    config: EnhancerConfig,
+    backend: B,
+    analyzer: Analyzer<B>,
+    scratch: Vec<f32>,
+    capture_scratch: CaptureScratch,
+    active: Vec<bool>,
+    diffuse: Option<DiffuseSystem>,
+    frame: u32,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl<B: AnalysisBackend> Enhancer<B>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
+    /// Builds the analyzer on `backend` and the diffuse system (capture and diffuse run on
+    /// the CPU either way).
+    pub fn with_backend(config: EnhancerConfig, backend: B) -> Result<Self> {
+        let dims = config.capture.dims();
+        let analyzer = Analyzer::new(&backend, dims, config.layers, config.params, config.scales)
+            .map_err(|e| anyhow!("analysis: {e}"))?;
+        if !(config.fps.is_finite() && config.fps > 0.0) {
+            return Err(anyhow!("fps = {}: must be positive", config.fps));
+        }
+        let diffuse = match config.diffuse {
+            Some((c, g)) => Some(DiffuseSystem::new(c, g).map_err(|e| anyhow!("diffuse: {e}"))?),
+            None => None,
+        };
+        Ok(Self {
+            scratch: vec![0.0; 4 * dims.len()],
+            config,
+            backend,
+            analyzer,
+            capture_scratch: CaptureScratch::default(),
+            active: Vec::new(),
+            diffuse,
+            frame: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnhancerConfig {
+        &self.config
+    }
+
+    /// The diffuse system (None when the diffuse stage is off).
+    pub fn diffuse(&self) -> Option<&DiffuseSystem> {
+        self.diffuse.as_ref()
+    }
+
+    /// Frames processed so far.
+    pub fn frame(&self) -> u32 {
+        self.frame
+    }
+
+    /// One frame: capture and peel `pos`/`vel` (world units, the capture's frame), analyse
+    /// every layer, then seed, classify and advect the diffuse particles over 1/fps
+    /// against the fluid `pos`/`vel` (whose velocity the diffuse particles sample) and
+    /// `collider` (the domain walls always bound them).
+    pub fn process(
+        &mut self,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        collider: &dyn Collider,
+    ) -> Result<Enhanced> {
+        let c = &self.config;
+        let b = &self.backend;
+        let (layers, ct) = capture_frame(
+            &c.capture,
+            pos,
+            vel,
+            c.layers,
+            c.lambda,
+            &mut self.capture_scratch,
+            &mut self.active,
+        );
+        let multi = c.layers > 1;
+        let mut t = StageTimes {
+            capture: 1e3 * ct.capture,
+            peel: 1e3 * ct.peel,
+            ..StageTimes::default()
+        };
+        for (l, layer) in layers.iter().enumerate() {
+            let clock = Instant::now();
+            self.analyzer.set_layer(
+                b,
+                l,
+                &layer.depth,
+                Some(&layer.velocity),
+                &mut self.scratch,
+            )?;
+            self.analyzer.analyze_layer(b, l)?;
+            let dt = ms(clock);
+            if l == 0 {
+                t.an = dt;
+            }
+            t.and_ += dt;
+        }
+        if !multi {
+            t.and_ = 0.0;
+        }
+        let clock = Instant::now();
+        self.analyzer.analyze_levels(b)?;
+        t.anl = if multi { ms(clock) } else { 0.0 };
+        let npx = c.capture.dims().len();
+        let mut y = Vec::with_capacity(layers.len());
+        for l in 0..layers.len() {
+            let mut v = vec![0.0f32; npx];
+            b.download(self.analyzer.y(l), &mut v)?;
+            y.push(v);
+        }
+        self.analyzer.end_frame(b)?;
+        // Diffuse materials (paper §5): seeded from y_All, classified, advected. The frame
+        // is split into diffuse steps short enough for the emission to stay linear in dt.
+        let (mut counts, mut dropped) = (DiffuseCounts::default(), 0u64);
+        if let Some(sys) = self.diffuse.as_mut() {
+            let clock = Instant::now();
+            // Zero-copy views: [f32; 3] and glam's Vec3 are both 12-byte Pod.
+            let fluid_pos: &[Vec3] = bytemuck::cast_slice(pos);
+            let fluid_vel: &[Vec3] = bytemuck::cast_slice(vel);
+            let views: Vec<LayerView<'_>> = layers
+                .iter()
+                .zip(&y)
+                .map(|(l, y)| LayerView {
+                    depth_world: &l.depth,
+                    velocity: &l.velocity,
+                    y,
+                })
+                .collect();
+            let frame_dt = (1.0 / c.fps) as f32;
+            let n = (frame_dt / sys.max_invariant_dt()).ceil().max(1.0) as u32;
+            let mut last = None;
+            for _ in 0..n {
+                let r = sys
+                    .step(&StepInput {
+                        fluid_positions: fluid_pos,
+                        fluid_velocities: fluid_vel,
+                        layers: &views,
+                        dt: frame_dt / n as f32,
+                        collider,
+                    })
+                    .map_err(|e| anyhow!("frame {}: diffuse: {e}", self.frame))?;
+                dropped += r.dropped_seeds as u64;
+                last = Some(r);
+            }
+            let k = last.map(|r| r.counts).unwrap_or_default();
+            counts = DiffuseCounts {
+                spray: k.spray as u64,
+                foam: k.foam as u64,
+                bubble: k.bubble as u64,
+            };
+            t.dp = ms(clock);
+            t.dpp = if multi { t.dp } else { 0.0 };
+        }
+        self.frame += 1;
+        Ok(Enhanced {
+            layers,
+            y,
+            diffuse: counts,
+            dropped_seeds: dropped,
+            times: t,
+        })
+    }
+}
+
+/// Writes the living diffuse particles of `sys` as `diffuse_NNNN.ply` content, moved by
+/// `offset` (the capture frame's origin in the caller's world; zero for `run`).
+pub fn write_diffuse_ply(path: &Path, sys: &DiffuseSystem, offset: Vec3) -> Result<()> {
+    write_atomic(path, |file| {
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+        if offset == Vec3::ZERO {
+            sys.write_ply(&mut w)?;
+        } else {
+            let moved: Vec<DiffuseParticle> = sys
+                .particles()
+                .iter()
+                .map(|p| DiffuseParticle {
+                    position: (p.pos() + offset).to_array(),
+                    ..*p
+                })
+                .collect();
+            spindrift_cpu::diffuse::write_ply(&mut w, &moved)?;
+        }
+        w.flush()?;
+        Ok(())
+    })
+}
+
+/// Writes `preview_NNNN.png`: the fluid and the diffuse particles of `sys` in a domain of
+/// `size` (capture frame).
+pub fn write_frame_preview(
+    path: &Path,
+    size: [f32; 3],
+    fluid: &[[f32; 3]],
+    sys: &DiffuseSystem,
+) -> Result<()> {
+    crate::preview::write_preview(
+        path,
+        size,
+        fluid,
+        sys.positions()
+            .zip(sys.classes())
+            .map(|(p, c)| (p.to_array(), c)),
+    )
+}
+
+/// Writes the heat maps of depth and y per layer (`depth_L{l}_NNNN.png`,
+/// `y_L{l}_NNNN.png`) when `output` selects frame `f`.
+pub fn write_heat_maps(
+    dir: &Path,
+    output: &OutputDef,
+    capture: &CaptureParams,
+    f: u32,
+    layers: &[LayerCapture],
+    y: &[Vec<f32>],
+) -> Result<()> {
+    if !output.heatmaps_at(f) {
+        return Ok(());
+    }
+    let dims = capture.dims();
+    let (w, h) = (dims.width as usize, dims.height as usize);
+    for (l, layer) in layers.iter().enumerate() {
+        let mask = |i: usize| layer.depth[i].is_finite();
+        let (lo, hi) = finite_range(&layer.depth, &mask);
+        heat_map_png(
+            &dir.join(format!("depth_L{l}_{f:04}.png")),
+            w,
+            h,
+            &layer.depth,
+            &mask,
+            lo,
+            hi,
+        )?;
+        heat_map_png(
+            &dir.join(format!("y_L{l}_{f:04}.png")),
+            w,
+            h,
+            &y[l],
+            &mask,
+            0.0,
+            1.0,
+        )?;
+    }
+    Ok(())
+}
+
+/// `stats.jsonl`: one JSON object per frame, the whole file rewritten atomically after
+/// each frame (a reader never sees a half line).
+pub struct StatsLog {
+    path: PathBuf,
+    buf: Vec<u8>,
+}
+
+impl StatsLog {
+    /// A log written to `dir/stats.jsonl`.
+    pub fn new(dir: &Path) -> Self {
+        Self {
+            path: dir.join("stats.jsonl"),
+            buf: Vec::new(),
+        }
+    }
+
+    /// Appends one line and rewrites the file.
+    pub fn push<T: Serialize>(&mut self, line: &T) -> Result<()> {
+        serde_json::to_writer(&mut self.buf, line)?;
+        self.buf.push(b'\n');
+        let buf = &self.buf;
+        write_atomic(&self.path, |file| Ok(file.write_all(buf)?))
+    }
+}

@@ -1,0 +1,712 @@
+//! `spindrift enhance` end to end (issue 7): the self-consistency with `spindrift run`,
+//! velocities by finite differences, every input format, and bad input.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn spindrift(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spindrift"))
+        .args(args)
+        .output()
+        .expect("spawn spindrift")
+}
+
+fn ok(args: &[&str]) {
+    let o = spindrift(args);
+    assert!(
+        o.status.success(),
+        "spindrift {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn stats(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+const CLASSES: [&str; 3] = ["spray", "foam", "bubble"];
+
+fn class_counts(line: &serde_json::Value) -> [u64; 3] {
+    CLASSES.map(|c| line["diffuse"][c].as_u64().unwrap())
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The reduced dam break of `run_diffuse.rs` (24×16×12 cells, μ = 1), 40 frames, writing
+/// fluid PLY.
+const RUN: [&str; 12] = [
+    "--frames",
+    "40",
+    "--set",
+    "domain.cells=[24, 16, 12]",
+    "--set",
+    "analysis.mu=1",
+    "--set",
+    "output.preview=false",
+    "--set",
+    "output.heatmap_every=0",
+    "--seed",
+    "1",
+];
+
+/// d_p and the pixel of that scene: dx = 1.5/24, d_p = (6/π·dx³/8)^⅓, pixel dx/3.
+fn scene_scales() -> (String, String) {
+    let dx = 1.5f64 / 24.0;
+    let dp = (6.0 / std::f64::consts::PI * dx * dx * dx / 8.0).cbrt();
+    (format!("{dp:.17}"), format!("{:.17}", dx / 3.0))
+}
+
+fn files(dir: &Path, prefix: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn enhance_reproduces_run_from_its_fluid_files() {
+    let t = tempfile::tempdir().unwrap();
+    let run = t.path().join("run");
+    let mut a = vec!["run", "dam-break", "--output", s(&run)];
+    a.extend_from_slice(&RUN);
+    ok(&a);
+    let (dp, px) = scene_scales();
+    let pattern = format!("{}/fluid_*.ply", s(&run));
+    let common = [
+        "--particles",
+        &pattern,
+        "--particle-diameter",
+        &dp,
+        "--pixel-size",
+        &px,
+        "--set",
+        "analysis.layers=4",
+        "--set",
+        "analysis.mu=1",
+        "--set",
+        "output.preview=false",
+        "--set",
+        "output.heatmap_every=0",
+    ];
+    // 1. The run's own settings (its domain; its bulk count (4/3)π(3 d_p)³·8/dx³ = 216):
+    // the same capture, analysis, random numbers and fluid, so the same particles.
+    let same = t.path().join("same");
+    let mut b = vec![
+        "enhance",
+        "--output",
+        s(&same),
+        "--domain",
+        "0,0,0,1.5,1,0.75",
+    ];
+    b.extend_from_slice(&common);
+    b.extend_from_slice(&["--set", "diffuse.bulk_count=216"]);
+    ok(&b);
+    let (sr, se) = (stats(&run), stats(&same));
+    assert_eq!(sr.len(), 40);
+    assert_eq!(se.len(), 40);
+    let mut total = 0;
+    for (r, e) in sr.iter().zip(&se) {
+        assert_eq!(class_counts(r), class_counts(e), "frame {}", r["frame"]);
+        assert_eq!(r["fluid_pixels"], e["fluid_pixels"]);
+        assert_eq!(e["velocity"], "file");
+        total += class_counts(r).iter().sum::<u64>();
+    }
+    assert!(
+        total > 500,
+        "the dam break must make whitewater to compare: {total}"
+    );
+    let (dr, de) = (files(&run, "diffuse_"), files(&same, "diffuse_"));
+    assert_eq!(dr.len(), 40);
+    for (a, b) in dr.iter().zip(&de) {
+        assert_eq!(
+            std::fs::read(a).unwrap(),
+            std::fs::read(b).unwrap(),
+            "{a:?}"
+        );
+    }
+    // 2. Defaults: the domain from the particles' bounding box (camera lower than the
+    // run's, so another depth scale), the bulk count estimated. Documented bound: the
+    // whitewater summed over the frames within a factor of 2 of the run's (widening the
+    // sides by one pixel would give 7×: see `enhance`'s module docs), every class present
+    // in both where the run has at least 20 of it.
+    let dflt = t.path().join("default");
+    let mut c = vec!["enhance", "--output", s(&dflt)];
+    c.extend_from_slice(&common);
+    ok(&c);
+    let sd = stats(&dflt);
+    let sum = |v: &[serde_json::Value], k: usize| v.iter().map(|l| class_counts(l)[k]).sum::<u64>();
+    let (tr, td): (u64, u64) = (
+        (0..3).map(|k| sum(&sr, k)).sum(),
+        (0..3).map(|k| sum(&sd, k)).sum(),
+    );
+    eprintln!(
+        "enhance vs run, summed over 40 frames: exact settings {total} = {total}; defaults {td} vs {tr} ({:+.1}%); per class run {:?} default {:?}",
+        100.0 * (td as f64 / tr as f64 - 1.0),
+        (0..3).map(|k| sum(&sr, k)).collect::<Vec<_>>(),
+        (0..3).map(|k| sum(&sd, k)).collect::<Vec<_>>()
+    );
+    assert!(
+        (0.5..=2.0).contains(&(td as f64 / tr as f64)),
+        "defaults: {td} vs run {tr}"
+    );
+    for (k, class) in CLASSES.iter().enumerate() {
+        if sum(&sr, k) >= 20 {
+            assert!(sum(&sd, k) > 0, "class {class} vanished");
+        }
+    }
+    let bulk = serde_json::from_str::<serde_json::Value>(
+        &std::fs::read_to_string(dflt.join("enhance.json")).unwrap(),
+    )
+    .unwrap()["bulk_count"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (bulk - 216.0).abs() / 216.0 < 0.1,
+        "bulk count estimate {bulk}"
+    );
+    // 3. Without velocities, the run's files cannot be differenced: FLIP re-sorts its
+    // particles by cell every step and the files carry no id.
+    let xyz = t.path().join("xyz");
+    std::fs::create_dir(&xyz).unwrap();
+    for f in files(&run, "fluid_").iter().take(3) {
+        let (p, _) = read_run_ply(f);
+        write_ascii(&xyz.join(f.file_name().unwrap()), &p, None, None);
+    }
+    let out = t.path().join("nope");
+    let o = spindrift(&[
+        "enhance",
+        "--particles",
+        &format!("{}/*.ply", s(&xyz)),
+        "--particle-diameter",
+        &dp,
+        "--output",
+        s(&out),
+    ]);
+    assert_one_line_error(&o, "not in the same order");
+    assert!(!out.exists());
+}
+
+/// Positions and velocities of a `run` fluid PLY (binary little-endian, 6 floats).
+fn read_run_ply(path: &Path) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let b = std::fs::read(path).unwrap();
+    let end = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let f: Vec<f32> = b[end..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    let p = f.chunks_exact(6).map(|r| [r[0], r[1], r[2]]).collect();
+    let v = f.chunks_exact(6).map(|r| [r[3], r[4], r[5]]).collect();
+    (p, v)
+}
+
+fn write_ascii(path: &Path, p: &[[f32; 3]], v: Option<&[[f32; 3]]>, ids: Option<&[i64]>) {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    write!(
+        w,
+        "ply\nformat ascii 1.0\ncomment test\nelement vertex {}\n",
+        p.len()
+    )
+    .unwrap();
+    if ids.is_some() {
+        writeln!(w, "property int id").unwrap();
+    }
+    for n in ["x", "y", "z"] {
+        writeln!(w, "property float {n}").unwrap();
+    }
+    if v.is_some() {
+        for n in ["vx", "vy", "vz"] {
+            writeln!(w, "property float {n}").unwrap();
+        }
+    }
+    writeln!(w, "end_header").unwrap();
+    for i in 0..p.len() {
+        if let Some(ids) = ids {
+            write!(w, "{} ", ids[i]).unwrap();
+        }
+        // {:?} of an f32 is its shortest round-trip form.
+        write!(w, "{:?} {:?} {:?}", p[i][0], p[i][1], p[i][2]).unwrap();
+        if let Some(v) = v {
+            write!(w, " {:?} {:?} {:?}", v[i][0], v[i][1], v[i][2]).unwrap();
+        }
+        writeln!(w).unwrap();
+    }
+}
+
+/// Binary PLY in either byte order: double x y z, int id, optionally float vx vy vz.
+fn write_binary(path: &Path, be: bool, p: &[[f32; 3]], v: Option<&[[f32; 3]]>, ids: &[i64]) {
+    let order = if be { "big" } else { "little" };
+    let mut b = format!(
+        "ply\nformat binary_{order}_endian 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty int id\n{}end_header\n",
+        p.len(),
+        if v.is_some() {
+            "property float vx\nproperty float vy\nproperty float vz\n"
+        } else {
+            ""
+        }
+    )
+    .into_bytes();
+    for i in 0..p.len() {
+        for c in p[i] {
+            let c = c as f64;
+            b.extend_from_slice(&if be { c.to_be_bytes() } else { c.to_le_bytes() });
+        }
+        let id = ids[i] as i32;
+        b.extend_from_slice(&if be {
+            id.to_be_bytes()
+        } else {
+            id.to_le_bytes()
+        });
+        if let Some(v) = v {
+            for c in v[i] {
+                b.extend_from_slice(&if be { c.to_be_bytes() } else { c.to_le_bytes() });
+            }
+        }
+    }
+    std::fs::write(path, b).unwrap();
+}
+
+fn write_npy(path: &Path, p: &[[f32; 3]], v: Option<&[[f32; 3]]>) {
+    use ndarray_npy::WriteNpyExt;
+    let cols = if v.is_some() { 6 } else { 3 };
+    let mut data = Vec::with_capacity(p.len() * cols);
+    for i in 0..p.len() {
+        data.extend_from_slice(&p[i]);
+        if let Some(v) = v {
+            data.extend_from_slice(&v[i]);
+        }
+    }
+    let a = ndarray::Array2::from_shape_vec((p.len(), cols), data).unwrap();
+    a.write_npy(std::fs::File::create(path).unwrap()).unwrap();
+}
+
+/// A synthetic liquid with a known motion: a slab of particles on a lattice (spacing h)
+/// with a gentle travelling wave, and a splash out of a disc in its middle: each particle
+/// of the disc's upper half flies off on a straight line with its own velocity (a hash of
+/// its index), so the surface breaks up. Frame k at t = k/60: positions and exact
+/// velocities.
+fn synthetic(k: u32) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let h = 0.01f32;
+    let t = k as f32 / 60.0;
+    let hash = |i: u32, s: u32| {
+        ((i.wrapping_mul(2_654_435_761) ^ s).wrapping_mul(2_246_822_519) >> 8) as f32
+            / (1u32 << 24) as f32
+    };
+    let (mut p, mut v) = (Vec::new(), Vec::new());
+    let mut n = 0u32;
+    for i in 0..48 {
+        for j in 0..12 {
+            for l in 0..24 {
+                n += 1;
+                let (x, y, z) = (
+                    (i as f32 + 0.5) * h,
+                    (j as f32 + 0.5) * h,
+                    (l as f32 + 0.5) * h,
+                );
+                let w = 0.003 * (25.0 * x - 4.0 * t).sin();
+                let wv = -0.012 * (25.0 * x - 4.0 * t).cos();
+                let (dx, dz) = (x - 0.24, z - 0.12);
+                let mut u = [0.0f32; 3];
+                if dx * dx + dz * dz < 0.05f32.powi(2) && j >= 6 {
+                    let r = (dx * dx + dz * dz).sqrt().max(1e-6);
+                    let out = 0.6 * hash(n, 1);
+                    u = [out * dx / r, 0.4 + 1.6 * hash(n, 2), out * dz / r];
+                }
+                p.push([x + u[0] * t, y + w + u[1] * t, z + u[2] * t]);
+                v.push([u[0], wv + u[1], u[2]]);
+            }
+        }
+    }
+    (p, v)
+}
+
+/// A fixed shuffle of `n` indices (a multiplicative permutation) per frame.
+fn shuffle(n: usize, k: u32) -> Vec<usize> {
+    let m = 7919 * (k as usize + 1);
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.sort_by_key(|&i| (i * m) % n);
+    idx
+}
+
+#[test]
+fn finite_differences_and_every_format_agree_with_exact_velocities() {
+    let t = tempfile::tempdir().unwrap();
+    let dirs = ["exact_ply", "exact_npy", "ids_ascii", "ids_be", "index_npy"].map(|d| {
+        let p = t.path().join(d);
+        std::fs::create_dir(&p).unwrap();
+        p
+    });
+    const FRAMES: u32 = 20;
+    for k in 0..FRAMES {
+        let (p, v) = synthetic(k);
+        let name = |d: &Path, ext: &str| d.join(format!("f_{k}.{ext}")); // unpadded: natural order
+        let ids: Vec<i64> = (0..p.len() as i64).map(|i| 3 * i + 100).collect();
+        write_binary(&name(&dirs[0], "ply"), false, &p, Some(&v), &ids);
+        write_npy(&name(&dirs[1], "npy"), &p, Some(&v));
+        // The same particles in a new order every frame, matched by id.
+        let perm = shuffle(p.len(), k);
+        let ps: Vec<[f32; 3]> = perm.iter().map(|&i| p[i]).collect();
+        let is: Vec<i64> = perm.iter().map(|&i| ids[i]).collect();
+        write_ascii(&name(&dirs[2], "ply"), &ps, None, Some(&is));
+        write_binary(&name(&dirs[3], "ply"), true, &ps, None, &is);
+        write_npy(&name(&dirs[4], "npy"), &p, None);
+    }
+    let outs: Vec<PathBuf> = dirs.iter().map(|d| d.with_extension("out")).collect();
+    for (d, o) in dirs.iter().zip(&outs) {
+        let ext = if d.ends_with("exact_npy") || d.ends_with("index_npy") {
+            "npy"
+        } else {
+            "ply"
+        };
+        ok(&[
+            "enhance",
+            "--particles",
+            &format!("{}/f_*.{ext}", s(d)),
+            "--particle-diameter",
+            "0.0124",
+            "--output",
+            s(o),
+            "--set",
+            "analysis.mu=1",
+            "--set",
+            "output.heatmap_every=0",
+        ]);
+    }
+    let st: Vec<Vec<serde_json::Value>> = outs.iter().map(|o| stats(o)).collect();
+    let same_bytes = |a: &Path, b: &Path| {
+        let (fa, fb) = (files(a, "diffuse_"), files(b, "diffuse_"));
+        assert_eq!(fa.len(), FRAMES as usize);
+        for (x, y) in fa.iter().zip(&fb) {
+            assert_eq!(
+                std::fs::read(x).unwrap(),
+                std::fs::read(y).unwrap(),
+                "{x:?} vs {y:?}"
+            );
+        }
+    };
+    // Exact velocities from PLY and from N×6 .npy: the same input, the same output.
+    same_bytes(&outs[0], &outs[1]);
+    // The frames are taken in natural order (f_2 before f_10).
+    assert!(st[0][10]["file"].as_str().unwrap().ends_with("f_10.ply"));
+    // ASCII and big-endian double PLY with ids: the same positions, the same output.
+    same_bytes(&outs[2], &outs[3]);
+    let total = |v: &[serde_json::Value]| -> u64 {
+        v.iter().map(|l| class_counts(l).iter().sum::<u64>()).sum()
+    };
+    let exact = total(&st[0]);
+    assert!(
+        exact > 200,
+        "the jet must make whitewater to compare: {exact}"
+    );
+    // Differences (by id through a shuffle, and by index): differences of straight flights
+    // are exact, central or one-sided, so only the wave's O(dt²) (< 0.1% of its speed) and
+    // float rounding differ. Documented bound: totals within 5%. (A splash that starts
+    // inside the sequence is not differenced exactly at its first frame: there the central
+    // difference halves the jump, and this scene's whitewater fell by 20%.)
+    for (i, name) in [(2, "ids"), (4, "index")] {
+        assert!(st[i].iter().all(|l| l["velocity"] == "differences"));
+        assert!(st[i].iter().all(|l| l["velocity_unmatched"] == 0));
+        let fd = total(&st[i]);
+        let rel = (fd as f64 - exact as f64).abs() / exact as f64;
+        eprintln!("differences by {name}: {fd} diffuse particle-frames vs {exact} with exact velocities ({:+.1}%)", 100.0 * (fd as f64 / exact as f64 - 1.0));
+        assert!(rel <= 0.05, "{name}: {fd} vs {exact}");
+    }
+    // Previews are written as by `run`.
+    assert_eq!(files(&outs[0], "preview_").len(), FRAMES as usize);
+}
+
+fn assert_one_line_error(o: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains(needle), "expected `{needle}` in: {err}");
+}
+
+/// A tiny valid frame: `n` particles on a line, with velocities.
+fn line_frame(n: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    (
+        (0..n).map(|i| [0.01 * i as f32, 0.05, 0.02]).collect(),
+        vec![[0.1, 0.0, 0.0]; n],
+    )
+}
+
+#[test]
+fn bad_input_is_a_one_line_error_and_writes_nothing() {
+    let t = tempfile::tempdir().unwrap();
+    let mut case = 0;
+    let mut check = |write: &dyn Fn(&Path), pattern: &str, extra: &[&str], needle: &str| {
+        case += 1;
+        let dir = t.path().join(format!("in{case}"));
+        std::fs::create_dir(&dir).unwrap();
+        write(&dir);
+        let out = t.path().join(format!("out{case}"));
+        let pat = format!("{}/{pattern}", s(&dir));
+        let mut a = vec![
+            "enhance",
+            "--particles",
+            &pat,
+            "--particle-diameter",
+            "0.01",
+            "--output",
+            s(&out),
+        ];
+        a.extend_from_slice(extra);
+        let o = spindrift(&a);
+        assert_one_line_error(&o, needle);
+        assert!(!out.exists(), "case {case} ({needle}) wrote {out:?}");
+    };
+    let xyz = |d: &Path, k: usize, n: usize| {
+        let (p, _) = line_frame(n);
+        write_ascii(&d.join(format!("f{k}.ply")), &p, None, None);
+    };
+    // Missing velocities and ids, and the count changes: nothing to match.
+    check(
+        &|d| {
+            for (k, n) in [5, 6, 7].into_iter().enumerate() {
+                xyz(d, k, n);
+            }
+        },
+        "*.ply",
+        &[],
+        "cannot be matched to a neighbouring frame: counts 5, 6",
+    );
+    // One frame without velocities.
+    check(
+        &|d| xyz(d, 0, 4),
+        "*.ply",
+        &[],
+        "no other frame to take differences with",
+    );
+    // NaN position (ASCII `nan`), Inf velocity.
+    check(
+        &|d| {
+            std::fs::write(
+                d.join("a.ply"),
+                "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 nan 0\n",
+            )
+            .unwrap()
+        },
+        "*.ply",
+        &[],
+        "particle 1 has a non-finite position",
+    );
+    check(
+        &|d| {
+            let (p, mut v) = line_frame(3);
+            v[2][1] = f32::INFINITY;
+            write_npy(&d.join("a.npy"), &p, Some(&v));
+        },
+        "*.npy",
+        &[],
+        "particle 2 has a non-finite velocity",
+    );
+    // Every frame empty and no --domain.
+    check(
+        &|d| {
+            for k in 0..2 {
+                write_ascii(&d.join(format!("f{k}.ply")), &[], Some(&[]), None);
+            }
+        },
+        "*.ply",
+        &[],
+        "no frame has any particle: give the domain with --domain",
+    );
+    // Truncated binary PLY (the second of two frames).
+    check(
+        &|d| {
+            let (p, v) = line_frame(10);
+            let ids: Vec<i64> = (0..10).collect();
+            write_binary(&d.join("f0.ply"), false, &p, Some(&v), &ids);
+            write_binary(&d.join("f1.ply"), false, &p, Some(&v), &ids);
+            let b = std::fs::read(d.join("f1.ply")).unwrap();
+            std::fs::write(d.join("f1.ply"), &b[..b.len() - 7]).unwrap();
+        },
+        "*.ply",
+        &[],
+        "f1.ply: truncated: element `vertex` declares 10 records, the data ends in record 9",
+    );
+    // Duplicate ids.
+    check(
+        &|d| {
+            let (p, v) = line_frame(4);
+            write_binary(&d.join("f0.ply"), true, &p, Some(&v), &[1, 2, 3, 2]);
+        },
+        "*.ply",
+        &[],
+        "particles 1 and 3 have the same id 2",
+    );
+    // Malformed header; a file that is not PLY at all; an unknown format; a bad shape.
+    check(
+        &|d| {
+            std::fs::write(
+                d.join("a.ply"),
+                "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty floaty y\nend_header\n",
+            )
+            .unwrap()
+        },
+        "*.ply",
+        &[],
+        "header line 5: unknown property type `floaty`",
+    );
+    check(
+        &|d| std::fs::write(d.join("a.ply"), b"\x89PNG\r\n\x1a\n").unwrap(),
+        "*.ply",
+        &[],
+        "not a PLY file",
+    );
+    check(
+        &|d| std::fs::write(d.join("a.xyz"), "0 0 0\n").unwrap(),
+        "*",
+        &[],
+        "unknown particle format (expected .ply or .npy)",
+    );
+    check(
+        &|d| {
+            use ndarray_npy::WriteNpyExt;
+            let a = ndarray::Array2::<f32>::zeros((4, 4));
+            a.write_npy(std::fs::File::create(d.join("a.npy")).unwrap())
+                .unwrap();
+        },
+        "*.npy",
+        &[],
+        "shape N×3 or N×6",
+    );
+    // Nothing matches; bad arguments.
+    check(&|_| {}, "*.ply", &[], "no particle files match");
+    let valid = |d: &Path| {
+        let (p, v) = line_frame(3);
+        write_npy(&d.join("a.npy"), &p, Some(&v));
+    };
+    check(
+        &valid,
+        "*.npy",
+        &["--domain", "0,0,0,1,1"],
+        "expected six numbers",
+    );
+    check(
+        &valid,
+        "*.npy",
+        &["--fps", "0"],
+        "--fps 0: must be positive",
+    );
+    check(
+        &valid,
+        "*.npy",
+        &["--set", "analysis.nope=1"],
+        "analysis.nope: unknown key",
+    );
+    check(&valid, "*.npy", &["--set", "diffuse.rate=-1"], "diffuse: ");
+}
+
+#[test]
+fn empty_frames_and_particles_outside_the_domain_are_handled() {
+    // Frame 1 of 3 is empty (the liquid may be absent): it is processed with no fluid.
+    // With --domain, particles outside it are left out and counted.
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("in");
+    std::fs::create_dir(&d).unwrap();
+    let (p, v) = line_frame(8);
+    write_ascii(&d.join("f0.ply"), &p, Some(&v), None);
+    write_ascii(&d.join("f1.ply"), &[], Some(&[]), None);
+    let mut p2 = p.clone();
+    p2[0] = [5.0, 0.05, 0.02];
+    write_ascii(&d.join("f2.ply"), &p2, Some(&v), None);
+    let out = t.path().join("out");
+    ok(&[
+        "enhance",
+        "--particles",
+        &format!("{}/f*.ply", s(&d)),
+        "--particle-diameter",
+        "0.01",
+        "--domain",
+        "0,0,0,0.1,0.1,0.05",
+        "--output",
+        s(&out),
+    ]);
+    let st = stats(&out);
+    let n: Vec<u64> = st
+        .iter()
+        .map(|l| l["fluid_particles"].as_u64().unwrap())
+        .collect();
+    assert_eq!(n, [8, 0, 7]);
+    assert_eq!(st[1]["fluid_pixels"][0], 0);
+    assert_eq!(st[2]["outside_domain"], 1);
+    assert_eq!(files(&out, "diffuse_").len(), 3);
+}
+
+#[test]
+fn enhance_backend_wgpu_matches_cpu_or_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path().join("in");
+    std::fs::create_dir(&d).unwrap();
+    for k in 0..4 {
+        let (p, v) = synthetic(k);
+        write_npy(&d.join(format!("f_{k}.npy")), &p, Some(&v));
+    }
+    let pattern = format!("{}/f_*.npy", s(&d));
+    let args = |out: &Path, backend: &'static str| -> Vec<String> {
+        [
+            "enhance",
+            "--particles",
+            &pattern,
+            "--particle-diameter",
+            "0.0124",
+            "--set",
+            "analysis.mu=1",
+            "--set",
+            "output.preview=false",
+            "--backend",
+            backend,
+            "--output",
+            s(out),
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect()
+    };
+    let gpu = t.path().join("gpu");
+    let o = spindrift(
+        &args(&gpu, "wgpu")
+            .iter()
+            .map(|a| a.as_str())
+            .collect::<Vec<_>>(),
+    );
+    if !cfg!(feature = "wgpu") {
+        assert_one_line_error(&o, "wgpu");
+        assert!(!gpu.exists());
+        return;
+    }
+    if !o.status.success() {
+        let err = String::from_utf8_lossy(&o.stderr);
+        if std::env::var("CI").as_deref() != Ok("true") && err.contains("adapter") {
+            eprintln!("SKIP: no GPU adapter ({})", err.trim());
+            return;
+        }
+        panic!("enhance --backend wgpu failed: {err}");
+    }
+    // The analysis is bit-identical on the GPU (conformance), so the diffuse particles are.
+    let cpu = t.path().join("cpu");
+    ok(&args(&cpu, "cpu")
+        .iter()
+        .map(|a| a.as_str())
+        .collect::<Vec<_>>());
+    let (fc, fg) = (files(&cpu, "diffuse_"), files(&gpu, "diffuse_"));
+    assert_eq!(fc.len(), 4);
+    for (a, b) in fc.iter().zip(&fg) {
+        assert_eq!(
+            std::fs::read(a).unwrap(),
+            std::fs::read(b).unwrap(),
+            "{a:?}"
+        );
+    }
+}
