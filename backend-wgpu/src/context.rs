@@ -55,6 +55,12 @@ pub(crate) const KERNELS: &[KernelDesc] = &[
     crate::regression::CHUNKS,
     crate::regression::TREE,
     crate::regression::UPDATE_Y,
+    crate::capture::CLEAR,
+    crate::capture::DEPTH,
+    crate::capture::VELOCITY,
+    crate::capture::RESOLVE,
+    crate::capture::PEEL,
+    crate::seeding::SEED,
 ];
 
 /// Index of a kernel in [`KERNELS`].
@@ -72,6 +78,12 @@ pub(crate) enum K {
     MomentChunks,
     MomentTree,
     UpdateY,
+    CaptureClear,
+    CaptureDepth,
+    CaptureVelocity,
+    CaptureResolve,
+    Peel,
+    SeedSlots,
 }
 
 struct Kernel {
@@ -103,8 +115,24 @@ pub(crate) enum Scratch {
     LevelVelocities,
     /// A 16-byte stand-in for an optional binding a kernel does not read.
     Dummy,
+    /// Capture: the per-pixel depth keys.
+    CaptureKeys,
+    /// Capture: the per-pixel fixed-point sums (8 words).
+    CaptureSums,
+    /// Capture: the speed maximum and the peel count.
+    CaptureCounters,
+    /// Capture: the peel count of each layer of a frame.
+    CapturePeeled,
+    /// Seeding: the layers' depths packed.
+    SeedDepths,
+    /// Seeding: the layers' criteria packed.
+    SeedYs,
+    /// Seeding: the layers' velocities packed.
+    SeedVelocities,
+    /// Seeding: candidate and saturation counts.
+    SeedCounts,
 }
-const N_SCRATCH: usize = 10;
+const N_SCRATCH: usize = 18;
 
 struct State {
     arena: wgpu::Buffer,

@@ -44,22 +44,38 @@
 //! buffers are grown and reused; every kernel bounds-checks its invocation index. A new
 //! stage adds `shaders/<stage>.wgsl` (compiled after `math.wgsl`), its `KernelDesc`s in
 //! `context::KERNELS`, and records its work with the context's `Recorder::dispatch`.
-//! Each trait call is one submission; only `download`, `logistic_moments` (33 floats) and
-//! `update_y` (one float) read back.
+//! Each trait call is one submission; only `download`, `logistic_moments` (33 floats),
+//! `update_y` (one float) and `peel` (the count, one word) read back.
+//!
+//! ## Depth capture
+//! [`Capture`] is an atomic splat per particle (depth by `atomicMin` of an order-preserving
+//! key, bit-identical to the CPU on lavapipe; velocity by exact fixed-point sums, order-free
+//! and deterministic): see `src/capture.rs` for the passes and the error bound.
+//! [`WgpuBackend::capture_frame`] chains the #D layers and peels of a frame in one
+//! submission with one read-back (the peel counts).
+//!
+//! ## Seeding
+//! [`WgpuBackend::seed_slots`] evaluates the seeding decision of every (node, slot) with the
+//! core's counter-based draws (the first stage of a GPU `ParticleStages::seed`; the
+//! classification at birth and the append are not on the GPU yet).
 #![warn(missing_docs)]
 
 mod buffers;
+mod capture;
 mod context;
 mod error;
 mod guided;
 mod level;
 mod regression;
+mod seeding;
 pub mod shaders;
 mod surface;
 
 pub use error::{WgpuError, DRIVER_HINT};
 pub use guided::segment_len;
+pub use seeding::{SlotDecision, SLOT_FLOATS};
 
+use spindrift_core::capture::{Capture, CaptureParams};
 use spindrift_core::features::FeatureScales;
 use spindrift_core::level::LevelScales;
 use spindrift_core::regression::{Moments, Theta, YUpdate};
@@ -227,5 +243,30 @@ impl Regression for WgpuBackend {
         y: &mut WgpuBuffer,
     ) -> Result<f32, WgpuError> {
         self.update(dims, features, y_prev, theta, intercept, step, y)
+    }
+}
+
+impl Capture for WgpuBackend {
+    fn capture_layer(
+        &self,
+        params: &CaptureParams,
+        positions: &WgpuBuffer,
+        velocities: &WgpuBuffer,
+        active: &WgpuBuffer,
+        depth: &mut WgpuBuffer,
+        velocity: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        self.capture(params, positions, velocities, active, depth, velocity)
+    }
+
+    fn peel(
+        &self,
+        params: &CaptureParams,
+        positions: &WgpuBuffer,
+        depth: &WgpuBuffer,
+        lambda: f32,
+        active: &mut WgpuBuffer,
+    ) -> Result<usize, WgpuError> {
+        self.peel_layer(params, positions, depth, lambda, active)
     }
 }

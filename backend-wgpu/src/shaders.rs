@@ -18,8 +18,9 @@ pub struct Stage {
     pub params_size: usize,
 }
 
-/// Every stage of this round (depth capture and diffuse particles join here).
-pub const STAGES: [Stage; 5] = [
+/// Every stage of this round (classification, advection and compaction of the diffuse
+/// particles join here).
+pub const STAGES: [Stage; 7] = [
     Stage {
         name: "buffers",
         source: include_str!("../shaders/buffers.wgsl"),
@@ -44,6 +45,16 @@ pub const STAGES: [Stage; 5] = [
         name: "regression",
         source: include_str!("../shaders/regression.wgsl"),
         params_size: core::mem::size_of::<crate::regression::RegressionParams>(),
+    },
+    Stage {
+        name: "capture",
+        source: include_str!("../shaders/capture.wgsl"),
+        params_size: core::mem::size_of::<crate::capture::CaptureUniforms>(),
+    },
+    Stage {
+        name: "seeding",
+        source: include_str!("../shaders/seeding.wgsl"),
+        params_size: core::mem::size_of::<crate::seeding::SeedUniforms>(),
     },
 ];
 

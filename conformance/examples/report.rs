@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release -p spindrift-conformance --features wgpu --example report`
 
-use spindrift_conformance::{suite, table_header};
+use spindrift_conformance::{seeding, suite, table_header};
 use spindrift_cpu::CpuBackend;
 
 fn print(outcomes: &[suite::Outcome]) -> bool {
@@ -19,7 +19,10 @@ fn main() {
     let cpu = CpuBackend::new();
     println!("{}", table_header());
     #[allow(unused_mut)] // only the wgpu part updates it
-    let mut ok = match suite::all(&cpu, None) {
+    let mut ok = match suite::all(&cpu, None).and_then(|mut o| {
+        o.extend(seeding::seeding_cpu()?);
+        Ok(o)
+    }) {
         Ok(o) => print(&o),
         Err(e) => {
             eprintln!("error: {e}");
@@ -30,7 +33,10 @@ fn main() {
     match spindrift_wgpu::WgpuBackend::new() {
         Ok(g) => {
             eprintln!("adapter: {}", g.adapter_info().name);
-            match suite::all(&g, Some(&cpu)) {
+            match suite::all(&g, Some(&cpu)).and_then(|mut o| {
+                o.extend(seeding::seeding_wgpu(&g)?);
+                Ok(o)
+            }) {
                 Ok(o) => ok &= print(&o),
                 Err(e) => {
                     eprintln!("error: {e}");

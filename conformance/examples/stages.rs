@@ -1,11 +1,14 @@
 //! Per-stage timings at the paper's 288×144 depth buffer: median wall time of each kernel
 //! on the CPU backend and (with `--features wgpu`) on the wgpu adapter, including the wait
-//! for the GPU to finish.
+//! for the GPU to finish — the analysis stages, depth capture and peeling of a fluid-like
+//! cloud (d_p = pixel side), and the seeding decisions of one step.
 //!
 //! `cargo run --release -p spindrift-conformance --features wgpu --example stages [-- N]`
 
+use spindrift_conformance::capture::fluid;
 use spindrift_conformance::cases::{depth_like, layers, Rng};
 use spindrift_core::analysis::Analyzer;
+use spindrift_core::capture::{Capture, CaptureParams};
 use spindrift_core::features::FeatureScales;
 use spindrift_core::level::LevelScales;
 use spindrift_core::regression::YUpdate;
@@ -47,7 +50,7 @@ fn upload<B: Backend>(b: &B, v: &[f32]) -> Result<B::Buffer, B::Error> {
 }
 
 /// Median microseconds per stage on one backend.
-fn stages<B: AnalysisBackend>(
+fn stages<B: AnalysisBackend + Capture>(
     b: &B,
     n: usize,
     sync: &dyn Fn() -> Result<(), B::Error>,
@@ -165,6 +168,31 @@ fn stages<B: AnalysisBackend>(
         sync,
     )?;
     out.push(("analyze_layer (frame, newton)".into(), t));
+    // Depth capture and peeling of a fluid-like cloud (d_p = pixel side).
+    let s = 1.5 / 288.0;
+    let cp = CaptureParams::new(1.5, 0.75, 1.0, s, s, 2.0 * s).map_err(B::Error::from)?;
+    let c = fluid("bench", cp, 1);
+    let pos = upload(b, &c.positions)?;
+    let cvel = upload(b, &c.velocities)?;
+    let act = upload(b, &c.active)?;
+    let mut cd = b.alloc(np)?;
+    let mut cv = b.alloc(3 * np)?;
+    let t = time(
+        n,
+        || b.capture_layer(&cp, &pos, &cvel, &act, &mut cd, &mut cv),
+        sync,
+    )?;
+    out.push((format!("capture_layer ({} particles)", c.len()), t));
+    let mut flags = b.alloc(c.len())?;
+    let t = time(
+        n,
+        || {
+            b.copy(&act, &mut flags)?;
+            b.peel(&cp, &pos, &cd, 2.0 * s, &mut flags).map(|_| ())
+        },
+        sync,
+    )?;
+    out.push(("peel (+ copy of the flags, read-back)".into(), t));
     Ok(out)
 }
 
@@ -184,6 +212,30 @@ fn main() {
         },
         Err(e) => eprintln!("SKIP: {e}"),
     }
+    // Seeding decisions (288×144, 4 layers, 4 slots per node): the wgpu kernel, and the
+    // core's per-slot evaluation on the host (one thread, the loop the CPU backend runs per
+    // row before classifying; no CPU-backend stage computes the decisions alone).
+    let seed_case = spindrift_conformance::seeding::seed_cases().swap_remove(0);
+    let host_us = median(
+        (0..n)
+            .map(|_| {
+                let s = Instant::now();
+                std::hint::black_box(spindrift_conformance::seeding::host_slots(&seed_case));
+                s.elapsed().as_secs_f64() * 1e6
+            })
+            .collect(),
+    );
+    #[cfg(feature = "wgpu")]
+    if let Ok(g) = spindrift_wgpu::WgpuBackend::new() {
+        if let Err(e) = seed_timing(&g, &seed_case, n, host_us) {
+            eprintln!("error: {e}");
+        }
+        if let Err(e) = frame_timing(&g, n) {
+            eprintln!("error: {e}");
+        }
+    }
+    #[cfg(not(feature = "wgpu"))]
+    println!("seed slots ({}): host {host_us:.0} µs", seed_case.name);
     let cpu = spindrift_cpu::CpuBackend::new();
     match stages(&cpu, n, &|| Ok(())) {
         Ok(c) => columns.insert(0, ("cpu".to_string(), c)),
@@ -205,4 +257,91 @@ fn main() {
         }
         println!();
     }
+}
+
+#[cfg(feature = "wgpu")]
+fn seed_timing(
+    g: &spindrift_wgpu::WgpuBackend,
+    c: &spindrift_conformance::seeding::SeedCase,
+    n: usize,
+    host_us: f64,
+) -> Result<(), spindrift_wgpu::WgpuError> {
+    use spindrift_core::seeding::SeedLayer;
+    let bufs = c
+        .layers
+        .iter()
+        .map(|(d, v, y)| Ok((upload(g, d)?, upload(g, v)?, upload(g, y)?)))
+        .collect::<Result<Vec<_>, spindrift_wgpu::WgpuError>>()?;
+    let layers: Vec<SeedLayer<'_, _>> = bufs
+        .iter()
+        .map(|(d, v, y)| SeedLayer {
+            depth_world: d,
+            velocity: v,
+            y,
+        })
+        .collect();
+    let mut out = g.alloc(spindrift_wgpu::SLOT_FLOATS * c.slots())?;
+    let t = time(n, || g.seed_slots(&c.ctx, &layers, &mut out), &|| g.wait())?;
+    println!(
+        "seed slots ({}, {} slots): {} {t:.0} µs, host core loop (1 thread) {host_us:.0} µs",
+        c.name,
+        c.slots(),
+        g.name().split_whitespace().next().unwrap_or("gpu")
+    );
+    Ok(())
+}
+
+/// A frame's capture of 4 layers: `WgpuBackend::capture_frame` (one submission) against the
+/// CPU's `capture_frame`, same cloud as the per-layer rows.
+#[cfg(feature = "wgpu")]
+fn frame_timing(
+    g: &spindrift_wgpu::WgpuBackend,
+    n: usize,
+) -> Result<(), spindrift_wgpu::WgpuError> {
+    let s = 1.5 / 288.0;
+    let cp = CaptureParams::new(1.5, 0.75, 1.0, s, s, 2.0 * s)?;
+    let c = fluid("bench", cp, 1);
+    let np = DIMS.len();
+    let pos = upload(g, &c.positions)?;
+    let vel = upload(g, &c.velocities)?;
+    let ones = upload(g, &c.active)?;
+    let mut act = g.alloc(c.len())?;
+    let mut ds: Vec<_> = (0..4).map(|_| g.alloc(np)).collect::<Result<_, _>>()?;
+    let mut vs: Vec<_> = (0..4).map(|_| g.alloc(3 * np)).collect::<Result<_, _>>()?;
+    let t = time(
+        n,
+        || {
+            g.copy(&ones, &mut act)?;
+            g.capture_frame(&cp, &pos, &vel, 2.0 * s, &mut act, &mut ds, &mut vs)
+                .map(|_| ())
+        },
+        &|| g.wait(),
+    )?;
+    let p3: Vec<[f32; 3]> = c.positions.chunks(3).map(|v| [v[0], v[1], v[2]]).collect();
+    let v3: Vec<[f32; 3]> = c.velocities.chunks(3).map(|v| [v[0], v[1], v[2]]).collect();
+    let mut scratch = spindrift_cpu::capture::CaptureScratch::default();
+    let mut flags = Vec::new();
+    let cpu_us = median(
+        (0..n)
+            .map(|_| {
+                let st = Instant::now();
+                std::hint::black_box(spindrift_cpu::capture::capture_frame(
+                    &cp,
+                    &p3,
+                    &v3,
+                    4,
+                    2.0 * s,
+                    &mut scratch,
+                    &mut flags,
+                ));
+                st.elapsed().as_secs_f64() * 1e6
+            })
+            .collect(),
+    );
+    println!(
+        "capture frame (4 layers, {} particles): {} {t:.0} µs, cpu capture_frame {cpu_us:.0} µs",
+        c.len(),
+        g.name().split_whitespace().next().unwrap_or("gpu")
+    );
+    Ok(())
 }

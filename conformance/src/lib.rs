@@ -16,9 +16,11 @@
 //! `SKIP: no GPU adapter (…)` and return.
 #![warn(missing_docs)]
 
+pub mod capture;
 pub mod cases;
 pub mod compare;
 pub mod reference;
+pub mod seeding;
 pub mod suite;
 
 /// The tolerance of one stage: an element passes when its absolute error is within
@@ -93,6 +95,49 @@ pub const TOLERANCES: &[Tolerance] = &[
         max_ulp: 4,
         max_abs: 1e-6,
         mean_abs: 1e-8,
+    },
+    // Depth capture: in units of the depth's conditioning |camera_y − y| + r + r²/√(r² − ρ²)
+    // (capture.rs); the float32 sphere depth is a few roundings on that scale. Against the
+    // CPU the line prints how many depths differ in their bits (0 on lavapipe).
+    Tolerance {
+        stage: "capture_depth",
+        max_ulp: 4,
+        max_abs: 4.0 * U32,
+        mean_abs: 0.5 * U32,
+    },
+    // Velocity: in units of (Σ (W + 1)·‖v‖∞ + 2^−15·k·v_max)/Σ W (capture.rs): the float32
+    // weights' absolute errors (~20 u each where 1 − d²/h² cancels), the float32 sums of the
+    // CPU ((k − 1)·u), the GPU's fixed-point terms (2^−40·v_max each).
+    Tolerance {
+        stage: "capture_velocity",
+        max_ulp: 4,
+        max_abs: 32.0 * U32,
+        mean_abs: 0.25 * U32,
+    },
+    // Peel flags (0/1) and the count: exact; decisions within rounding of the threshold or
+    // of a pixel edge are the backend's (counted in the printed note).
+    Tolerance {
+        stage: "peel",
+        max_ulp: 0,
+        max_abs: 0.0,
+        mean_abs: 0.0,
+    },
+    // Seeding: the state of each (node, slot) — 0 not drawn, 1 rejected, 2 candidate —
+    // exactly; a decision within rounding of the threshold p·max e_c is the backend's
+    // (counted in the printed note, seeding.rs).
+    Tolerance {
+        stage: "seed_decisions",
+        max_ulp: 0,
+        max_abs: 0.0,
+        mean_abs: 0.0,
+    },
+    // Candidates' position, velocity and fluid velocity: a few roundings on the scale of
+    // their parts (seeding.rs; the interpolation weight's error × the velocity jump).
+    Tolerance {
+        stage: "seed_candidates",
+        max_ulp: 4,
+        max_abs: 4.0 * U32,
+        mean_abs: 0.5 * U32,
     },
     // y after the full solve (SPEC target: 1e-5 abs).
     Tolerance {
@@ -222,6 +267,18 @@ macro_rules! conformance_tests {
             $crate::check($crate::suite::update_y(b, $cpu));
         }
         #[test]
+        fn capture_matches_reference() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            $crate::check($crate::capture::capture(b, $cpu));
+        }
+        #[test]
+        fn peel_matches_reference() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            $crate::check($crate::capture::peel(b, $cpu));
+        }
+        #[test]
         fn analysis_matches_reference() {
             let _serial = $crate::serial();
             let Some(b) = $backend else { return };
@@ -243,6 +300,11 @@ mod tests {
             "blend",
             "logistic_moments",
             "update_y",
+            "capture_depth",
+            "capture_velocity",
+            "peel",
+            "seed_decisions",
+            "seed_candidates",
             "analysis",
         ];
         assert_eq!(TOLERANCES.len(), stages.len());

@@ -49,6 +49,8 @@ pub struct Outcome {
     pub worst_case: String,
     /// The tolerance applied.
     pub tol: Tolerance,
+    /// What else the stage reports (bit differences, ambiguous decisions); may be empty.
+    pub note: String,
 }
 
 impl Outcome {
@@ -73,6 +75,9 @@ impl Outcome {
             self.tol.mean_abs,
             if self.passes() { "ok" } else { "FAIL" }
         );
+        if !self.note.is_empty() {
+            let _ = write!(l, "\n    {}", self.note);
+        }
         if !self.passes() || s.failures > 0 {
             let _ = write!(
                 l,
@@ -135,6 +140,7 @@ impl Acc {
             stats: self.reference,
             worst_case: self.reference_worst,
             tol,
+            note: String::new(),
         }];
         if let Some((stats, worst_case)) = self.cpu {
             v.push(Outcome {
@@ -144,6 +150,7 @@ impl Acc {
                 stats,
                 worst_case,
                 tol,
+                note: String::new(),
             });
         }
         v
@@ -701,13 +708,18 @@ pub fn analysis<B: AnalysisBackend>(b: &B, cpu: Option<&CpuBackend>) -> SuiteRes
 }
 
 /// Every stage, in the order of [`crate::TOLERANCES`].
-pub fn all<B: AnalysisBackend>(b: &B, cpu: Option<&CpuBackend>) -> SuiteResult {
+pub fn all<B: AnalysisBackend + spindrift_core::capture::Capture>(
+    b: &B,
+    cpu: Option<&CpuBackend>,
+) -> SuiteResult {
     let mut v = guided_filter(b, cpu)?;
     v.extend(surface_features(b, cpu)?);
     v.extend(level_features(b, cpu)?);
     v.extend(blend(b, cpu)?);
     v.extend(logistic_moments(b, cpu)?);
     v.extend(update_y(b, cpu)?);
+    v.extend(crate::capture::capture(b, cpu)?);
+    v.extend(crate::capture::peel(b, cpu)?);
     v.extend(analysis(b, cpu)?);
     Ok(v)
 }

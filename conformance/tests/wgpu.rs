@@ -22,3 +22,12 @@ fn adapter_name_is_reported() {
     );
     assert!(!g.name().trim().is_empty(), "the adapter has no name");
 }
+
+#[test]
+fn seeding_matches_reference() {
+    let _serial = spindrift_conformance::serial();
+    let Some(g) = spindrift_conformance::wgpu_or_skip() else {
+        return;
+    };
+    spindrift_conformance::check(spindrift_conformance::seeding::seeding_wgpu(g));
+}

@@ -1,0 +1,375 @@
+//! Depth capture and peeling on the GPU (twin of `core::capture`, `backend-cpu/src/capture.rs`
+//! and `shaders/capture.wgsl`): an atomic splat, one invocation per particle, never a loop
+//! over every particle for every pixel.
+//!
+//! ## Why a splat and not rasterised impostors
+//! A compute splat evaluates the core's [`sphere_depth`](spindrift_core::capture::sphere_depth)
+//! at the pixel centres with the CPU's float32 operations, so the depth comes out bit for bit
+//! equal to the CPU's (measured on lavapipe by `spindrift-conformance`); a rasterised
+//! impostor's depth goes through the rasteriser's interpolation and the Depth32Float
+//! target's conversion, neither of which WGSL pins down. The velocity pass also needs the
+//! depth of the whole layer, which a compute pass reads directly.
+//!
+//! ## The passes of one layer (one submission, no read-back)
+//! 1. `clear` (per pixel): depth keys to the key of [`EMPTY`](spindrift_core::EMPTY), the
+//!    sums and the speed maximum to 0.
+//! 2. `depth` (per particle): `atomicMin` of the order-preserving `u32` key of every sphere
+//!    depth over the particle's footprint (the minimum is exact in any order); `atomicMax` of
+//!    the particle's largest |velocity component|.
+//! 3. `velocity` (per particle): over the footprint of reach `h`, the weight
+//!    [`velocity_weight`](spindrift_core::capture::velocity_weight) at each fluid pixel's
+//!    surface point is added, with `W·v`, to per-pixel 64-bit **fixed-point** sums
+//!    (two `u32` words, carry propagated by hand).
+//! 4. `resolve` (per pixel): the float depth, and `v = (Σ W·v) / (Σ W)`.
+//!
+//! ## The velocity's summation order, and its error
+//! Integer sums are exact, so the result does not depend on the order in which the
+//! particles' atomics land: the velocity is deterministic from run to run and from device to
+//! device (given the same per-term floats). A float gather in the CPU's order (row bins, then
+//! particle index) would need a stable sort by row on the device; float atomics do not exist
+//! in WGSL. Velocities are scaled by `2^−e`, `2^e` the power of two above the layer's largest
+//! |component| `v_max` (exact), and each term is rounded to `2^−40`: per term an absolute
+//! error ≤ `2^−41` in `W` and ≤ `2^−41·2^e ≤ 2^−40·v_max` in `W·v`, far below the float32
+//! rounding of the CPU's own sums. The resolve converts each 64-bit sum to f32 (2 roundings
+//! while fewer than 2^16 particles reach a pixel, 3 beyond) and divides. Overflow needs more
+//! than 2^23 particles at one pixel. Non-finite particle velocities are not supported: they
+//! are left out of `v_max` and give unspecified values at their pixels (NaN on the CPU).
+//!
+//! ## Peeling
+//! One invocation per particle: the core's [`peel_test`](spindrift_core::capture::peel_test)
+//! at [`pixel_of`](spindrift_core::capture::CaptureParams::pixel_of) of its centre; the
+//! number peeled is counted with an atomic and read back (4 bytes, the trait returns it).
+
+use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::{WgpuBackend, WgpuBuffer, WgpuError};
+use bytemuck::{Pod, Zeroable};
+use spindrift_core::capture::{check_capture_buffers, CaptureParams};
+use spindrift_core::CoreError;
+
+/// Uniform parameters of every `capture` kernel.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub(crate) struct CaptureUniforms {
+    pub width: u32,
+    pub height: u32,
+    pub particles: u32,
+    pub pixels: u32,
+    pub pixel_size: f32,
+    pub camera_y: f32,
+    pub radius: f32,
+    pub kernel_radius: f32,
+    pub lambda: f32,
+    pub one: f32,
+    pub _pad: [u32; 2],
+}
+const _: () = assert!(core::mem::size_of::<CaptureUniforms>() == 48);
+
+use Access::{Read, ReadWrite};
+
+pub(crate) const CLEAR: KernelDesc = KernelDesc {
+    stage: "capture",
+    entry: "clear_main",
+    label: "capture::clear",
+    storage: &[(4, ReadWrite), (5, ReadWrite), (6, ReadWrite)],
+};
+pub(crate) const DEPTH: KernelDesc = KernelDesc {
+    stage: "capture",
+    entry: "depth_main",
+    label: "capture::depth",
+    storage: &[
+        (1, Read),
+        (2, Read),
+        (3, Read),
+        (4, ReadWrite),
+        (6, ReadWrite),
+    ],
+};
+pub(crate) const VELOCITY: KernelDesc = KernelDesc {
+    stage: "capture",
+    entry: "velocity_main",
+    label: "capture::velocity",
+    storage: &[
+        (1, Read),
+        (2, Read),
+        (3, Read),
+        (4, ReadWrite),
+        (5, ReadWrite),
+        (6, ReadWrite),
+    ],
+};
+pub(crate) const RESOLVE: KernelDesc = KernelDesc {
+    stage: "capture",
+    entry: "resolve_main",
+    label: "capture::resolve",
+    storage: &[
+        (4, ReadWrite),
+        (5, ReadWrite),
+        (6, ReadWrite),
+        (7, ReadWrite),
+        (8, ReadWrite),
+    ],
+};
+pub(crate) const PEEL: KernelDesc = KernelDesc {
+    stage: "capture",
+    entry: "peel_main",
+    label: "capture::peel",
+    storage: &[(1, Read), (6, ReadWrite), (7, ReadWrite), (9, ReadWrite)],
+};
+
+/// `n` as a `u32` invocation count, `what` naming it in the capacity error.
+fn count(n: usize, what: &'static str) -> Result<u32, CoreError> {
+    u32::try_from(n)
+        .ok()
+        .filter(|&k| k <= u32::MAX / 8)
+        .ok_or(CoreError::Capacity {
+            what,
+            capacity: u32::MAX as usize / 8,
+        })
+}
+
+fn uniforms(p: &CaptureParams, particles: u32, pixels: u32, lambda: f32) -> CaptureUniforms {
+    CaptureUniforms {
+        width: p.width,
+        height: p.height,
+        particles,
+        pixels,
+        pixel_size: p.pixel_size,
+        camera_y: p.camera_y,
+        radius: p.radius,
+        kernel_radius: p.kernel_radius,
+        lambda,
+        one: 1.0,
+        _pad: [0; 2],
+    }
+}
+
+/// Rejects parameters the kernels cannot evaluate (the CPU's `CaptureParams::new` checks the
+/// same; a hand-built struct may skip it).
+fn check_params(p: &CaptureParams) -> Result<(), CoreError> {
+    let pos = spindrift_core::error::check_positive;
+    pos("pixel_size", p.pixel_size)?;
+    pos("kernel_radius", p.kernel_radius)?;
+    if !(p.radius >= 0.0 && p.radius.is_finite()) {
+        return Err(CoreError::InvalidParameter {
+            name: "radius",
+            value: p.radius as f64,
+        });
+    }
+    if !p.camera_y.is_finite() {
+        return Err(CoreError::InvalidParameter {
+            name: "camera_y",
+            value: p.camera_y as f64,
+        });
+    }
+    Ok(())
+}
+
+/// The buffers of one layer's capture, for [`record_layer`].
+struct LayerBuffers<'a> {
+    positions: &'a wgpu::Buffer,
+    velocities: &'a wgpu::Buffer,
+    active: &'a wgpu::Buffer,
+    depth: &'a wgpu::Buffer,
+    velocity: &'a wgpu::Buffer,
+}
+
+/// Records the four passes of one layer (module docs) into `rec`.
+fn record_layer(
+    rec: &mut crate::context::Recorder<'_>,
+    u: &CaptureUniforms,
+    b: &LayerBuffers<'_>,
+) -> Result<(), WgpuError> {
+    let px = u.pixels as u64;
+    let keys = rec.scratch(Scratch::CaptureKeys, 4 * px)?;
+    let sums = rec.scratch(Scratch::CaptureSums, 32 * px)?;
+    let counters = rec.scratch(Scratch::CaptureCounters, 16)?;
+    rec.dispatch(K::CaptureClear, u, &[&keys, &sums, &counters], u.pixels)?;
+    if u.particles > 0 {
+        let (pb, vb, ab) = (b.positions, b.velocities, b.active);
+        rec.dispatch(
+            K::CaptureDepth,
+            u,
+            &[pb, vb, ab, &keys, &counters],
+            u.particles,
+        )?;
+        rec.dispatch(
+            K::CaptureVelocity,
+            u,
+            &[pb, vb, ab, &keys, &sums, &counters],
+            u.particles,
+        )?;
+    }
+    rec.dispatch(
+        K::CaptureResolve,
+        u,
+        &[&keys, &sums, &counters, b.depth, b.velocity],
+        u.pixels,
+    )
+}
+
+/// Records one peel against `depth`; the count lands in word 1 of the counters, which are
+/// cleared first.
+fn record_peel(
+    rec: &mut crate::context::Recorder<'_>,
+    u: &CaptureUniforms,
+    positions: &wgpu::Buffer,
+    depth: &wgpu::Buffer,
+    active: &wgpu::Buffer,
+) -> Result<wgpu::Buffer, WgpuError> {
+    let counters = rec.scratch(Scratch::CaptureCounters, 16)?;
+    rec.clear(&counters, 16);
+    if u.particles > 0 {
+        rec.dispatch(
+            K::Peel,
+            u,
+            &[positions, &counters, depth, active],
+            u.particles,
+        )?;
+    }
+    Ok(counters)
+}
+
+impl WgpuBackend {
+    pub(crate) fn capture(
+        &self,
+        params: &CaptureParams,
+        positions: &WgpuBuffer,
+        velocities: &WgpuBuffer,
+        active: &WgpuBuffer,
+        depth: &mut WgpuBuffer,
+        velocity: &mut WgpuBuffer,
+    ) -> Result<(), WgpuError> {
+        let n = check_capture_buffers(
+            params,
+            positions.len,
+            velocities.len,
+            active.len,
+            depth.len,
+            velocity.len,
+        )?;
+        check_params(params)?;
+        let px = params.dims().len();
+        if px == 0 {
+            return Ok(());
+        }
+        let np = count(px, "pixels per image")?;
+        let nn = count(n, "particles per capture")?;
+        let u = uniforms(params, nn, np, 0.0);
+        let mut rec = self.ctx.recorder("capture_layer");
+        let b = LayerBuffers {
+            positions: &positions.buffer,
+            velocities: &velocities.buffer,
+            active: &active.buffer,
+            depth: &depth.buffer,
+            velocity: &velocity.buffer,
+        };
+        record_layer(&mut rec, &u, &b)?;
+        rec.submit()
+    }
+
+    pub(crate) fn peel_layer(
+        &self,
+        params: &CaptureParams,
+        positions: &WgpuBuffer,
+        depth: &WgpuBuffer,
+        lambda: f32,
+        active: &mut WgpuBuffer,
+    ) -> Result<usize, WgpuError> {
+        let n = active.len;
+        check_capture_buffers(
+            params,
+            positions.len,
+            positions.len,
+            n,
+            depth.len,
+            3 * depth.len,
+        )?;
+        check_params(params)?;
+        // A NaN λ is not an error, as on the CPU: `pd − ld ≤ NaN` is false, so only particles
+        // over pixels without fluid are peeled.
+        let px = params.dims().len();
+        if n == 0 || px == 0 {
+            return Ok(0);
+        }
+        let nn = count(n, "particles per capture")?;
+        let u = uniforms(params, nn, count(px, "pixels per image")?, lambda);
+        let mut rec = self.ctx.recorder("peel");
+        let counters = record_peel(
+            &mut rec,
+            &u,
+            &positions.buffer,
+            &depth.buffer,
+            &active.buffer,
+        )?;
+        let mut word = [0u8; 4];
+        rec.submit_and_read(&counters, 4, &mut word)?;
+        Ok(u32::from_ne_bytes(word) as usize)
+    }
+
+    /// Captures `depths.len()` layers (#D) in one submission, as the chain of
+    /// [`Capture::capture_layer`](spindrift_core::capture::Capture::capture_layer) and
+    /// [`Capture::peel`](spindrift_core::capture::Capture::peel) calls does (the same bits):
+    /// layer 0 from `active`, layer i + 1 after peeling with λ = `lambda` against layer i.
+    /// `active` is left holding the flags after the last peel (#D − 1 peels). One read-back
+    /// at the end: the number peeled after each layer but the last.
+    #[allow(clippy::too_many_arguments)]
+    pub fn capture_frame(
+        &self,
+        params: &CaptureParams,
+        positions: &WgpuBuffer,
+        velocities: &WgpuBuffer,
+        lambda: f32,
+        active: &mut WgpuBuffer,
+        depths: &mut [WgpuBuffer],
+        velocity: &mut [WgpuBuffer],
+    ) -> Result<Vec<usize>, WgpuError> {
+        if depths.len() != velocity.len() {
+            return Err(CoreError::Shape {
+                what: "velocity layers",
+                expected: depths.len(),
+                actual: velocity.len(),
+            }
+            .into());
+        }
+        let n = active.len;
+        for (d, v) in depths.iter().zip(velocity.iter()) {
+            check_capture_buffers(params, positions.len, velocities.len, n, d.len, v.len)?;
+        }
+        check_params(params)?;
+        let px = params.dims().len();
+        let layers = depths.len();
+        if px == 0 || layers == 0 {
+            return Ok(vec![0; layers.saturating_sub(1)]);
+        }
+        let nn = count(n, "particles per capture")?;
+        let u = uniforms(params, nn, count(px, "pixels per image")?, lambda);
+        let mut rec = self.ctx.recorder("capture_frame");
+        let peeled = rec.scratch(Scratch::CapturePeeled, 4 * layers as u64)?;
+        for l in 0..layers {
+            let b = LayerBuffers {
+                positions: &positions.buffer,
+                velocities: &velocities.buffer,
+                active: &active.buffer,
+                depth: &depths[l].buffer,
+                velocity: &velocity[l].buffer,
+            };
+            record_layer(&mut rec, &u, &b)?;
+            if l + 1 < layers {
+                let c = record_peel(
+                    &mut rec,
+                    &u,
+                    &positions.buffer,
+                    &depths[l].buffer,
+                    &active.buffer,
+                )?;
+                rec.copy(&c, 4, &peeled, 4 * l as u64, 4);
+            }
+        }
+        let mut words = vec![0u8; 4 * (layers - 1)];
+        rec.submit_and_read(&peeled, 0, &mut words)?;
+        Ok(words
+            .chunks_exact(4)
+            .map(|w| u32::from_ne_bytes([w[0], w[1], w[2], w[3]]) as usize)
+            .collect())
+    }
+}
