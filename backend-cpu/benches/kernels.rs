@@ -9,8 +9,13 @@
 //! * `level/4_layers`: the level features of layer 1 of 4 at 288×144;
 //! * `surface_features`: x1, x2, x3 at 288×144.
 //!
-//! The diffuse stages (classification, advection, the whole DP step) are in the `diffuse`
-//! bench. `cargo bench -p spindrift-cpu --bench kernels`.
+//! * `diffuse/classify_100k_in_250k`, `diffuse/advect_100k`: the classification (fluid
+//!   hash built once outside the timing, as the DP step builds it once per step) and the
+//!   advection of 100k diffuse particles among 250k fluid particles at the FLIP density
+//!   (8 per cell of side 3·d_p), in the dam-break domain.
+//!
+//! The whole DP step (seeding + hash + classification + advection) is the `diffuse` bench.
+//! `cargo bench -p spindrift-cpu --bench kernels`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use spindrift_core::features::FeatureScales;
@@ -192,11 +197,89 @@ fn analysis_stages(c: &mut Criterion) {
     g.finish();
 }
 
+fn diffuse(c: &mut Criterion) {
+    use glam::Vec3;
+    use spindrift_core::diffuse::Class;
+    use spindrift_core::diffuse::ClassThresholds;
+    use spindrift_core::particles::{bulk_count, ClassifyParams, NoSolids};
+    use spindrift_cpu::diffuse::advect::advect_particles;
+    use spindrift_cpu::diffuse::classify::{classify_particles, ClassifyScratch};
+    use spindrift_cpu::diffuse::{
+        Aabb, DiffuseConfig, DiffuseParticle, DiffuseSystem, FluidGrid, ProjectedGrid,
+        SceneGeometry,
+    };
+    const FLUID: usize = 250_000;
+    const DIFFUSE: usize = 100_000;
+    let size = Vec3::new(1.5, 1.0, 0.75);
+    let d_p = 1.5f32 / 288.0;
+    let density = 8.0 / (3.0 * d_p).powi(3);
+    let slab = FLUID as f32 / density / (size.x * size.z);
+    let xs: Vec<Vec3> = (0..FLUID)
+        .map(|i| Vec3::new(rnd(i, 50) * size.x, rnd(i, 51) * slab, rnd(i, 52) * size.z))
+        .collect();
+    let vs: Vec<Vec3> = xs
+        .iter()
+        .map(|x| Vec3::new((x.z * 9.0).sin(), 0.3 * (x.x * 7.0).cos(), 0.2))
+        .collect();
+    let mut parts: Vec<DiffuseParticle> = (0..DIFFUSE)
+        .map(|i| {
+            let y = match i % 4 {
+                0 | 1 => rnd(i, 53) * slab,
+                2 => slab + (rnd(i, 53) - 0.5) * 2.0 * d_p,
+                _ => slab + rnd(i, 53) * 0.5,
+            };
+            let p = Vec3::new(rnd(i, 54) * size.x, y, rnd(i, 55) * size.z);
+            DiffuseParticle::new(p, Vec3::new(0.5, 0.5, 0.0), 1.0e3, Class::Foam)
+        })
+        .collect();
+    // The system's own parameters in world units (radius 3·d_p, thresholds, drag).
+    let config = DiffuseConfig {
+        thresholds: ClassThresholds {
+            bulk_count: bulk_count(3.0 * d_p, density),
+            ..ClassThresholds::default()
+        },
+        ..DiffuseConfig::default()
+    };
+    let geometry = SceneGeometry {
+        domain: Aabb::new(Vec3::ZERO, size),
+        grid: ProjectedGrid {
+            dims: Dims::new(288, 144),
+            origin_x: 0.0,
+            origin_z: 0.0,
+            pixel_size: d_p,
+            camera_y: size.y,
+        },
+        particle_diameter: d_p,
+    };
+    let sys = DiffuseSystem::new(config, geometry).unwrap();
+    let cp: ClassifyParams = *sys.classify_params();
+    let ap = *sys.advect_params();
+    let mut grid = FluidGrid::new(cp.radius).unwrap();
+    grid.build(FLUID, |i| xs[i], |i| vs[i]).unwrap();
+    let mut samples = vec![0.0f32; 4 * DIFFUSE];
+    let mut scratch = ClassifyScratch::default();
+    let mut g = c.benchmark_group("diffuse");
+    g.sample_size(20);
+    g.bench_function("classify_100k_in_250k", |b| {
+        b.iter(|| classify_particles(&grid, &cp, &mut parts, &mut samples, &mut scratch).unwrap())
+    });
+    classify_particles(&grid, &cp, &mut parts, &mut samples, &mut scratch).unwrap();
+    let start = parts.clone();
+    g.bench_function("advect_100k", |b| {
+        b.iter_batched_ref(
+            || start.clone(),
+            |p| advect_particles(&ap, 0.004, &samples, &NoSolids, p).unwrap(),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2));
-    targets = guided, analysis_stages
+    targets = guided, analysis_stages, diffuse
 }
 criterion_main!(benches);

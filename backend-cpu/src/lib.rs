@@ -15,6 +15,7 @@ pub mod flip;
 pub mod guided;
 mod level;
 mod regression;
+mod simd;
 mod surface;
 
 use spindrift_core::error::check_len;
@@ -69,23 +70,39 @@ impl spindrift_core::traits::Backend for CpuBackend {
     }
     fn upload(&self, dst: &mut Vec<f32>, src: &[f32]) -> Result<(), CpuError> {
         check_len("upload", dst.len(), src.len())?;
-        dst.copy_from_slice(src);
+        copy_floats(src, dst);
         Ok(())
     }
     fn download(&self, src: &Vec<f32>, dst: &mut [f32]) -> Result<(), CpuError> {
         check_len("download", src.len(), dst.len())?;
-        dst.copy_from_slice(src);
+        copy_floats(src, dst);
         Ok(())
     }
     fn copy(&self, src: &Vec<f32>, dst: &mut Vec<f32>) -> Result<(), CpuError> {
         check_len("copy", src.len(), dst.len())?;
-        dst.copy_from_slice(src);
+        copy_floats(src, dst);
         Ok(())
     }
     fn fill(&self, dst: &mut Vec<f32>, value: f32) -> Result<(), CpuError> {
         dst.fill(value);
         Ok(())
     }
+}
+
+/// Floats per rayon task of a buffer copy; shorter buffers are copied on the caller's thread.
+const COPY_BLOCK: usize = 1 << 15;
+
+/// `dst.copy_from_slice(src)` (same lengths), in parallel blocks for buffers large enough
+/// that a second thread pays for itself (a feature buffer of 288×144 pixels is 650 KB).
+fn copy_floats(src: &[f32], dst: &mut [f32]) {
+    use rayon::prelude::*;
+    if src.len() < 2 * COPY_BLOCK {
+        dst.copy_from_slice(src);
+        return;
+    }
+    dst.par_chunks_mut(COPY_BLOCK)
+        .zip(src.par_chunks(COPY_BLOCK))
+        .for_each(|(d, s)| d.copy_from_slice(s));
 }
 
 use spindrift_core::features::FeatureScales;
