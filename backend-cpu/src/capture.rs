@@ -172,9 +172,11 @@ pub fn capture_velocity(
                 }
                 let c = pos(i);
                 // Skip a particle lying more than h below every surface pixel in reach: it
-                // has weight 0 everywhere (the result is the same without this test).
+                // has weight 0 everywhere (the result is the same without this test). The
+                // gap is formed first: at depths whose ulp exceeds h, `depth − h` rounds back
+                // to `depth` and would skip particles that do carry weight.
                 let (ox, oz) = p.pixel_of(c[0], c[2]);
-                if (p.camera_y - c[1]) - h >= dmax[oz as usize * w + ox as usize] {
+                if (p.camera_y - c[1]) - dmax[oz as usize * w + ox as usize] >= h {
                     continue;
                 }
                 let Some(f) = p.footprint(c[0], c[2], h) else {

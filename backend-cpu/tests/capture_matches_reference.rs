@@ -226,3 +226,25 @@ fn capture_trait_matches_the_host_path() {
         .capture_layer(&p, &fp[..5].to_vec(), &fv, &act, &mut depth, &mut velocity)
         .is_err());
 }
+
+#[test]
+fn capture_velocity_keeps_particles_whose_depth_ulp_exceeds_the_kernel() {
+    // The camera 1e8 above a particle: ulp(1e8) = 8 ≫ h = 0.04, so the surface depth and
+    // the particle's depth round to the same value. The particle lies on the surface it
+    // made and must carry its velocity (an early out once formed `depth − h ≥ max depth`,
+    // which rounds to `depth ≥ depth` and dropped it).
+    let dp = 0.02;
+    let p = CaptureParams::new(0.1, 0.1, 1.0e8, dp, dp, 2.0 * dp).unwrap();
+    let (cx, cz) = p.pixel_centre(2, 2);
+    let pos = vec![[cx, 0.0, cz]];
+    let vel = vec![[0.25, -0.5, 0.75]];
+    let mut scratch = CaptureScratch::default();
+    let mut active = Vec::new();
+    let (caps, _) = capture_frame(&p, &pos, &vel, 1, 0.0, &mut scratch, &mut active);
+    let i = p.dims().index(2, 2);
+    assert!(caps[0].depth[i].is_finite());
+    let v = &caps[0].velocity[3 * i..3 * i + 3];
+    for (a, b) in v.iter().zip(vel[0]) {
+        assert!((a - b).abs() <= VEL_TOL, "{v:?} vs {:?}", vel[0]);
+    }
+}

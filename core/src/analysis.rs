@@ -200,6 +200,8 @@ impl<B: AnalysisBackend> Analyzer<B> {
         let multi = self.layers.len() > 1;
         let [q0, q1, q2] = &mut self.q;
         let layer = &mut self.layers[l];
+        // With level analysis q_2 is kept per layer (`smooth`): filter straight into it.
+        let q0: &mut B::Buffer = if multi { &mut layer.smooth } else { q0 };
         backend.guided_filter(dims, &layer.depth, p.radii[0], p.eps, q0)?;
         backend.guided_filter(dims, &layer.depth, p.radii[1], p.eps, q1)?;
         backend.guided_filter(dims, &layer.depth, p.radii[2], p.eps, q2)?;
@@ -216,12 +218,10 @@ impl<B: AnalysisBackend> Analyzer<B> {
             &FeatureScales::from(&self.scales),
             &mut self.features,
         )?;
-        if multi {
-            // Kept for the level analysis: differences across peels of the raw buffers are
-            // dominated by the particle sampling (a peel's surface is the tops of whichever
-            // particles remain); q_2 keeps real gaps and drops that noise.
-            backend.copy(q0, &mut layer.smooth)?;
-        }
+        // With #D > 1, q_2 stays in `smooth` for the level analysis: differences across
+        // peels of the raw buffers are dominated by the particle sampling (a peel's surface
+        // is the tops of whichever particles remain); q_2 keeps real gaps and drops that
+        // noise.
         let rep = backend.regress(
             dims,
             &self.features,
@@ -279,7 +279,8 @@ impl<B: AnalysisBackend> Analyzer<B> {
                 &mut layer.state2,
                 &p,
             )?;
-            backend.copy(&self.features, &mut layer.level)?;
+            // Keep this layer's level features for the blend without a copy.
+            core::mem::swap(&mut self.features, &mut layer.level);
         }
         for l in 0..n {
             let layer = &mut self.layers[l];
@@ -314,7 +315,8 @@ impl<B: AnalysisBackend> Analyzer<B> {
     pub fn depth(&self, l: usize) -> &B::Buffer {
         &self.layers[l].depth
     }
-    /// The surface features of the last layer analysed (4 channels).
+    /// The surface features of the last layer analysed (4 channels), valid after
+    /// [`Self::analyze_layer`] and until [`Self::analyze_levels`] (which reuses the buffer).
     pub fn last_features(&self) -> &B::Buffer {
         &self.features
     }
