@@ -61,6 +61,19 @@ pub(crate) const KERNELS: &[KernelDesc] = &[
     crate::capture::RESOLVE,
     crate::capture::PEEL,
     crate::seeding::SEED,
+    crate::particles::SCAN_UP,
+    crate::particles::SCAN_DOWN,
+    crate::particles::COMPACT_FLAGS,
+    crate::particles::COMPACT_SCATTER,
+    crate::particles::BIN_COUNT,
+    crate::particles::BIN_SCATTER,
+    crate::particles::BIN_ORDER,
+    crate::particles::QUERY_COUNT,
+    crate::particles::QUERY_SCATTER,
+    crate::particles::CLASSIFY,
+    crate::particles::SEED_CLASSIFY,
+    crate::particles::SEED_WRITE,
+    crate::particles::ADVECT,
 ];
 
 /// Index of a kernel in [`KERNELS`].
@@ -84,6 +97,19 @@ pub(crate) enum K {
     CaptureResolve,
     Peel,
     SeedSlots,
+    ScanUp,
+    ScanDown,
+    CompactFlags,
+    CompactScatter,
+    BinCount,
+    BinScatter,
+    BinOrder,
+    QueryCount,
+    QueryScatter,
+    Classify,
+    SeedClassify,
+    SeedWrite,
+    Advect,
 }
 
 struct Kernel {
@@ -131,8 +157,10 @@ pub(crate) enum Scratch {
     SeedVelocities,
     /// Seeding: candidate and saturation counts.
     SeedCounts,
+    /// Diffuse particles: per-class counts, killed count, seeding totals (8 words).
+    ParticleCounters,
 }
-const N_SCRATCH: usize = 18;
+const N_SCRATCH: usize = 19;
 
 struct State {
     arena: wgpu::Buffer,

@@ -45,7 +45,8 @@
 //! stage adds `shaders/<stage>.wgsl` (compiled after `math.wgsl`), its `KernelDesc`s in
 //! `context::KERNELS`, and records its work with the context's `Recorder::dispatch`.
 //! Each trait call is one submission; only `download`, `logistic_moments` (33 floats),
-//! `update_y` (one float) and `peel` (the count, one word) read back.
+//! `update_y` (one float), `peel` (the count, one word) and the particle stages (their
+//! counts; `advect` with solids reads the pool back, see `src/particles.rs`) read back.
 //!
 //! ## Depth capture
 //! [`Capture`] is an atomic splat per particle (depth by `atomicMin` of an order-preserving
@@ -56,8 +57,16 @@
 //!
 //! ## Seeding
 //! [`WgpuBackend::seed_slots`] evaluates the seeding decision of every (node, slot) with the
-//! core's counter-based draws (the first stage of a GPU `ParticleStages::seed`; the
-//! classification at birth and the append are not on the GPU yet).
+//! core's counter-based draws.
+//!
+//! ## Diffuse particles
+//! `spindrift_core::particles::ParticleStages` is implemented for [`WgpuBackend`]
+//! ([`WgpuPool`], [`WgpuFluidGrid`]; `src/particles.rs`): the fluid hash by a counting sort
+//! on the device, seeding (the CPU's seeds bit for bit), classification (neighbour counts
+//! and classes equal to the CPU's; the kernel-weighted velocity summed in another fixed
+//! order, a few roundings apart), advection (bit-identical given the same samples; solids
+//! on the host, or none with [`WgpuBackend::advect_without_solids`]) and the stable
+//! compaction by a prefix sum.
 #![warn(missing_docs)]
 
 mod buffers;
@@ -66,6 +75,7 @@ mod context;
 mod error;
 mod guided;
 mod level;
+mod particles;
 mod regression;
 mod seeding;
 pub mod shaders;
@@ -73,6 +83,7 @@ mod surface;
 
 pub use error::{WgpuError, DRIVER_HINT};
 pub use guided::segment_len;
+pub use particles::{WgpuFluidGrid, WgpuPool};
 pub use seeding::{SlotDecision, SLOT_FLOATS};
 
 use spindrift_core::capture::{Capture, CaptureParams};

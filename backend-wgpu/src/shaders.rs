@@ -18,9 +18,8 @@ pub struct Stage {
     pub params_size: usize,
 }
 
-/// Every stage of this round (classification, advection and compaction of the diffuse
-/// particles join here).
-pub const STAGES: [Stage; 7] = [
+/// Every stage of this round.
+pub const STAGES: [Stage; 10] = [
     Stage {
         name: "buffers",
         source: include_str!("../shaders/buffers.wgsl"),
@@ -55,6 +54,21 @@ pub const STAGES: [Stage; 7] = [
         name: "seeding",
         source: include_str!("../shaders/seeding.wgsl"),
         params_size: core::mem::size_of::<crate::seeding::SeedUniforms>(),
+    },
+    Stage {
+        name: "scan",
+        source: include_str!("../shaders/scan.wgsl"),
+        params_size: core::mem::size_of::<crate::particles::ScanUniforms>(),
+    },
+    Stage {
+        name: "classify",
+        source: include_str!("../shaders/classify.wgsl"),
+        params_size: core::mem::size_of::<crate::particles::ClassifyUniforms>(),
+    },
+    Stage {
+        name: "advect",
+        source: include_str!("../shaders/advect.wgsl"),
+        params_size: core::mem::size_of::<crate::particles::AdvectUniforms>(),
     },
 ];
 

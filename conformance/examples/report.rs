@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release -p spindrift-conformance --features wgpu --example report`
 
-use spindrift_conformance::{seeding, suite, table_header};
+use spindrift_conformance::{particles, seeding, suite, table_header};
 use spindrift_cpu::CpuBackend;
 
 fn print(outcomes: &[suite::Outcome]) -> bool {
@@ -21,6 +21,9 @@ fn main() {
     #[allow(unused_mut)] // only the wgpu part updates it
     let mut ok = match suite::all(&cpu, None).and_then(|mut o| {
         o.extend(seeding::seeding_cpu()?);
+        o.extend(particles::classification(&cpu, None)?);
+        o.extend(particles::advection(&cpu, None)?);
+        o.extend(particles::compaction(&cpu)?);
         Ok(o)
     }) {
         Ok(o) => print(&o),
@@ -35,6 +38,10 @@ fn main() {
             eprintln!("adapter: {}", g.adapter_info().name);
             match suite::all(&g, Some(&cpu)).and_then(|mut o| {
                 o.extend(seeding::seeding_wgpu(&g)?);
+                o.extend(particles::classification(&g, Some(&cpu))?);
+                o.extend(particles::advection(&g, Some(&cpu))?);
+                o.extend(particles::compaction(&g)?);
+                o.extend(particles::seeding_pool(&g, &cpu)?);
                 Ok(o)
             }) {
                 Ok(o) => ok &= print(&o),

@@ -19,6 +19,7 @@
 pub mod capture;
 pub mod cases;
 pub mod compare;
+pub mod particles;
 pub mod reference;
 pub mod seeding;
 pub mod suite;
@@ -138,6 +139,47 @@ pub const TOLERANCES: &[Tolerance] = &[
         max_ulp: 4,
         max_abs: 4.0 * U32,
         mean_abs: 0.5 * U32,
+    },
+    // Diffuse particles (particles.rs). Neighbour counts (encoded, −n − 1 without a
+    // velocity) and classes: exact; against float64 a count is the backend's where the pairs
+    // that make the difference lie within rounding of the radius (counted in the note).
+    Tolerance {
+        stage: "classify_count",
+        max_ulp: 0,
+        max_abs: 0.0,
+        mean_abs: 0.0,
+    },
+    // Kernel-weighted fluid velocity, in units of u·((k + 8)·Σ w‖v‖∞ + 20·Σ t²·max‖v‖∞)/Σ w
+    // (w = t³): the float32 sum of k terms in the backend's order and the weights' errors.
+    Tolerance {
+        stage: "classify_velocity",
+        max_ulp: 4,
+        max_abs: 1.0,
+        mean_abs: 0.05,
+    },
+    // advect_and_collide: positions in units of ‖x‖∞ + dt·(‖v‖∞ + ‖v_f‖∞) + dt²·|g|,
+    // velocities of ‖v‖∞ + ‖v_f‖∞ + |g|·(k_b + 1)·dt, lifetimes of 1 + dt: a few float32
+    // roundings (expm1f within an ULP).
+    Tolerance {
+        stage: "advect",
+        max_ulp: 4,
+        max_abs: 16.0 * U32,
+        mean_abs: 0.5 * U32,
+    },
+    // The stable partition: the records bit for bit.
+    Tolerance {
+        stage: "compact",
+        max_ulp: 0,
+        max_abs: 0.0,
+        mean_abs: 0.0,
+    },
+    // A seeding step's pool (classification at birth, per-class test, append in node order):
+    // the CPU's records bit for bit.
+    Tolerance {
+        stage: "seed_pool",
+        max_ulp: 0,
+        max_abs: 0.0,
+        mean_abs: 0.0,
     },
     // y after the full solve (SPEC target: 1e-5 abs).
     Tolerance {
@@ -305,6 +347,11 @@ mod tests {
             "peel",
             "seed_decisions",
             "seed_candidates",
+            "classify_count",
+            "classify_velocity",
+            "advect",
+            "compact",
+            "seed_pool",
             "analysis",
         ];
         assert_eq!(TOLERANCES.len(), stages.len());

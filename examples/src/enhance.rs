@@ -792,7 +792,9 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
             #[cfg(feature = "wgpu")]
             {
                 let g = spindrift_wgpu::WgpuBackend::new()?;
-                enhance_frames(Enhancer::with_backend(p.config, g)?, p, &a.output)
+                let mut e = Enhancer::with_backend(p.config, g)?;
+                e.use_gpu_capture();
+                enhance_frames(e, p, &a.output)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())

@@ -10,6 +10,14 @@
 //! it after each FLIP frame with the solver's particles, `enhance` with particles read from
 //! files. The output helpers below (diffuse PLY, preview, heat maps, `stats.jsonl`) are
 //! the ones both commands write with, each file atomically.
+//!
+//! Where the capture runs is a [`FrameCapture`]: [`CpuCapture`] (the default of
+//! [`Enhancer::with_backend`]) or, with the `wgpu` feature, [`WgpuCapture`]
+//! ([`Enhancer::use_gpu_capture`]: `WgpuBackend::capture_frame`, one submission per frame).
+//! The GPU's depths are the CPU's bit for bit (`capture_depth` and `peel` in the
+//! conformance table); its velocities are exact fixed-point sums, within 7·10⁻⁸ of the
+//! CPU's float32 sums, so the analysis and the diffuse particles that follow may differ in
+//! their last bits.
 
 use crate::io::{finite_range, heat_map_png, write_atomic};
 use crate::scene::OutputDef;
@@ -20,7 +28,7 @@ use spindrift_core::analysis::Analyzer;
 use spindrift_core::capture::CaptureParams;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, SceneScales};
-use spindrift_cpu::capture::{capture_frame, CaptureScratch, LayerCapture};
+use spindrift_cpu::capture::{capture_frame, CaptureScratch, CaptureTimings, LayerCapture};
 use spindrift_cpu::diffuse::{
     Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, LayerView, SceneGeometry, StepInput,
 };
@@ -91,16 +99,171 @@ pub struct Enhanced {
     pub times: StageTimes,
 }
 
+/// Where the depth capture and peeling of a frame run (see the module docs).
+pub trait FrameCapture<B>: Send {
+    /// Captures `layers` (#D) layers of the particles, peeling with λ = `lambda` between
+    /// them, as `spindrift_cpu::capture::capture_frame` does; `backend` is the enhancer's.
+    fn capture_frame(
+        &mut self,
+        backend: &B,
+        params: &CaptureParams,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        layers: usize,
+        lambda: f32,
+    ) -> Result<(Vec<LayerCapture>, CaptureTimings)>;
+}
+
+/// The capture on the CPU (`spindrift_cpu::capture::capture_frame`), whatever the backend.
+#[derive(Debug, Default)]
+pub struct CpuCapture {
+    scratch: CaptureScratch,
+    active: Vec<bool>,
+}
+
+impl<B> FrameCapture<B> for CpuCapture {
+    fn capture_frame(
+        &mut self,
+        _backend: &B,
+        params: &CaptureParams,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        layers: usize,
+        lambda: f32,
+    ) -> Result<(Vec<LayerCapture>, CaptureTimings)> {
+        Ok(capture_frame(
+            params,
+            pos,
+            vel,
+            layers,
+            lambda,
+            &mut self.scratch,
+            &mut self.active,
+        ))
+    }
+}
+
+/// The capture on the GPU: `WgpuBackend::capture_frame` (all layers and peels in one
+/// submission), then the layers read back for the analysis' upload, the files and the
+/// diffuse stage. Device buffers are kept between frames while the sizes stay.
+#[cfg(feature = "wgpu")]
+#[derive(Debug, Default)]
+pub struct WgpuCapture {
+    bufs: Option<WgpuCaptureBuffers>,
+}
+
+#[cfg(feature = "wgpu")]
+#[derive(Debug)]
+struct WgpuCaptureBuffers {
+    particles: usize,
+    pixels: usize,
+    positions: spindrift_wgpu::WgpuBuffer,
+    velocities: spindrift_wgpu::WgpuBuffer,
+    active: spindrift_wgpu::WgpuBuffer,
+    depths: Vec<spindrift_wgpu::WgpuBuffer>,
+    velocity: Vec<spindrift_wgpu::WgpuBuffer>,
+}
+
+#[cfg(feature = "wgpu")]
+impl FrameCapture<spindrift_wgpu::WgpuBackend> for WgpuCapture {
+    fn capture_frame(
+        &mut self,
+        g: &spindrift_wgpu::WgpuBackend,
+        params: &CaptureParams,
+        pos: &[[f32; 3]],
+        vel: &[[f32; 3]],
+        layers: usize,
+        lambda: f32,
+    ) -> Result<(Vec<LayerCapture>, CaptureTimings)> {
+        use spindrift_core::traits::Backend;
+        let clock = Instant::now();
+        let n = pos.len().min(vel.len());
+        let npx = params.dims().len();
+        let fits = self
+            .bufs
+            .as_ref()
+            .is_some_and(|b| b.particles == n && b.pixels == npx && b.depths.len() == layers);
+        if !fits {
+            let alloc = |len| g.alloc(len);
+            self.bufs = Some(WgpuCaptureBuffers {
+                particles: n,
+                pixels: npx,
+                positions: alloc(3 * n)?,
+                velocities: alloc(3 * n)?,
+                active: alloc(n)?,
+                depths: (0..layers).map(|_| alloc(npx)).collect::<Result<_, _>>()?,
+                velocity: (0..layers)
+                    .map(|_| alloc(3 * npx))
+                    .collect::<Result<_, _>>()?,
+            });
+        }
+        let b = self
+            .bufs
+            .as_mut()
+            .ok_or_else(|| anyhow!("capture buffers missing"))?;
+        g.upload(&mut b.positions, bytemuck::cast_slice(&pos[..n]))?;
+        g.upload(&mut b.velocities, bytemuck::cast_slice(&vel[..n]))?;
+        g.fill(&mut b.active, 1.0)?;
+        let peeled = g.capture_frame(
+            params,
+            &b.positions,
+            &b.velocities,
+            lambda,
+            &mut b.active,
+            &mut b.depths,
+            &mut b.velocity,
+        )?;
+        let mut out = Vec::with_capacity(layers);
+        let mut active = n;
+        for l in 0..layers {
+            let mut layer = LayerCapture {
+                depth: vec![0.0; npx],
+                velocity: vec![0.0; 3 * npx],
+                particles: active,
+            };
+            g.download(&b.depths[l], &mut layer.depth)?;
+            g.download(&b.velocity[l], &mut layer.velocity)?;
+            // The host convention (`LayerCapture`): +∞ and zero velocity where no fluid; the
+            // device writes the finite sentinel `EMPTY`.
+            for (d, v) in layer
+                .depth
+                .iter_mut()
+                .zip(layer.velocity.chunks_exact_mut(3))
+            {
+                if !spindrift_core::is_fluid(*d) {
+                    *d = f32::INFINITY;
+                    v.fill(0.0);
+                }
+            }
+            active -= peeled.get(l).copied().unwrap_or(0).min(active);
+            out.push(layer);
+        }
+        // One submission: the peels are not timed apart from the capture.
+        let t = CaptureTimings {
+            capture: clock.elapsed().as_secs_f64(),
+            peel: 0.0,
+        };
+        Ok((out, t))
+    }
+}
+
 /// Capture, peeling, analysis and the diffuse stage of a sequence of particle frames.
 pub struct Enhancer<B: AnalysisBackend> {
     config: EnhancerConfig,
     backend: B,
     analyzer: Analyzer<B>,
     scratch: Vec<f32>,
-    capture_scratch: CaptureScratch,
-    active: Vec<bool>,
+    capture: Box<dyn FrameCapture<B>>,
     diffuse: Option<DiffuseSystem>,
     frame: u32,
+}
+
+#[cfg(feature = "wgpu")]
+impl Enhancer<spindrift_wgpu::WgpuBackend> {
+    /// Captures and peels on the GPU from now on ([`WgpuCapture`]).
+    pub fn use_gpu_capture(&mut self) {
+        self.capture = Box::new(WgpuCapture::default());
+    }
 }
 
 fn ms(t: Instant) -> f64 {
@@ -111,8 +274,8 @@ impl<B: AnalysisBackend> Enhancer<B>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
-    /// Builds the analyzer on `backend` and the diffuse system (capture and diffuse run on
-    /// the CPU either way).
+    /// Builds the analyzer on `backend` and the diffuse system (the diffuse stage runs on
+    /// the CPU; the capture too, unless `use_gpu_capture` says otherwise).
     pub fn with_backend(config: EnhancerConfig, backend: B) -> Result<Self> {
         let dims = config.capture.dims();
         let analyzer = Analyzer::new(&backend, dims, config.layers, config.params, config.scales)
@@ -129,8 +292,7 @@ where
             config,
             backend,
             analyzer,
-            capture_scratch: CaptureScratch::default(),
-            active: Vec::new(),
+            capture: Box::new(CpuCapture::default()),
             diffuse,
             frame: 0,
         })
@@ -163,15 +325,10 @@ where
     ) -> Result<Enhanced> {
         let c = &self.config;
         let b = &self.backend;
-        let (layers, ct) = capture_frame(
-            &c.capture,
-            pos,
-            vel,
-            c.layers,
-            c.lambda,
-            &mut self.capture_scratch,
-            &mut self.active,
-        );
+        let (layers, ct) = self
+            .capture
+            .capture_frame(b, &c.capture, pos, vel, c.layers, c.lambda)
+            .map_err(|e| anyhow!("frame {}: capture: {e}", self.frame))?;
         let multi = c.layers > 1;
         let mut t = StageTimes {
             capture: 1e3 * ct.capture,

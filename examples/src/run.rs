@@ -374,13 +374,24 @@ pub fn main(a: RunArgs) -> Result<()> {
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
-                // The analysis runs on the GPU; FLIP, capture and diffuse stay on the CPU.
+                // Capture, peeling and the analysis run on the GPU; FLIP and diffuse stay on
+                // the CPU.
                 let g = spindrift_wgpu::WgpuBackend::new()?;
-                run_frames(Pipeline::with_backend(scene, g)?, &out_dir)
+                let mut pipe = Pipeline::with_backend(scene, g)?;
+                pipe.use_gpu_capture();
+                run_frames(pipe, &out_dir)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
         }
+    }
+}
+
+#[cfg(feature = "wgpu")]
+impl Pipeline<spindrift_wgpu::WgpuBackend> {
+    /// Captures and peels on the GPU from now on (`Enhancer::use_gpu_capture`).
+    pub fn use_gpu_capture(&mut self) {
+        self.enhancer.use_gpu_capture();
     }
 }
 

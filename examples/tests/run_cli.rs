@@ -221,6 +221,51 @@ fn run_seeded_runs_are_bit_identical() {
     assert!(sa[2]["emitted"].as_u64().unwrap() > 0);
 }
 
+/// The (position, class) of every vertex of a `diffuse_NNNN.ply` (binary, x y z vx vy vz
+/// as floats, then the class as a uchar and the lifetime as a float: 29 bytes).
+fn diffuse_vertices(path: &Path) -> Vec<([f32; 3], u8)> {
+    let b = std::fs::read(path).unwrap();
+    let end = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let f = |o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+    b[end..]
+        .chunks_exact(29)
+        .enumerate()
+        .map(|(i, _)| {
+            let o = end + 29 * i;
+            ([f(o), f(o + 4), f(o + 8)], b[o + 24])
+        })
+        .collect()
+}
+
+/// The wgpu run against the CPU's where the capture's velocities differ by ≤ 7e-8
+/// (fixed-point sums against float32 sums; depths are bit-identical): the criterion moves
+/// in its last bits, a seeding decision within rounding of its threshold may flip, and
+/// the particles seeded from the same slot carry velocities a few 1e-8 apart. Per frame:
+/// the counts within max(4, 10%), and at least 90% of the particles of the smaller file
+/// matched by one of the same class within `tol` (world units) in the other.
+fn assert_diffuse_close(cpu: &Path, gpu: &Path, tol: f32) {
+    let (a, b) = (diffuse_vertices(cpu), diffuse_vertices(gpu));
+    let (n, m) = (a.len(), b.len());
+    assert!(
+        n.abs_diff(m) <= (n / 10).max(4),
+        "{cpu:?}: {n} vs {m} particles"
+    );
+    let (small, large) = if n <= m { (&a, &b) } else { (&b, &a) };
+    let matched = small
+        .iter()
+        .filter(|(p, c)| {
+            large
+                .iter()
+                .any(|(q, d)| c == d && (0..3).all(|k| (p[k] - q[k]).abs() <= tol))
+        })
+        .count();
+    assert!(
+        matched * 10 >= small.len() * 9,
+        "{cpu:?}: {matched} of {} particles matched within {tol}",
+        small.len()
+    );
+}
+
 #[test]
 fn run_backend_wgpu_matches_cpu_or_is_refused() {
     let t = tempfile::tempdir().unwrap();
@@ -262,24 +307,47 @@ fn run_backend_wgpu_matches_cpu_or_is_refused() {
         }
         panic!("run --backend wgpu failed: {err}");
     }
-    // The analysis on the GPU is bit-identical to the CPU's (conformance), so the whole
-    // run — criterion, seeding, diffuse particles — is too.
+    // Capture and peeling run on the GPU: depths bit-identical to the CPU's, velocities
+    // within 7e-8 (conformance `capture_*`), so the depth heat maps are byte-identical and
+    // the diffuse particles close (see `assert_diffuse_close`).
     let cpu = t.path().join("c");
     let ca = args(&cpu, "cpu");
     let o = spindrift(&ca.iter().map(|s| s.as_str()).collect::<Vec<_>>());
     assert!(o.status.success());
-    for k in 0..3 {
-        let f = format!("diffuse_{k:04}.ply");
+    let names = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("depth_"))
+            .collect();
+        v.sort();
+        v
+    };
+    let depths = names(&cpu);
+    assert!(!depths.is_empty(), "no depth heat maps written");
+    assert_eq!(depths, names(&out));
+    for f in &depths {
         assert_eq!(
-            std::fs::read(out.join(&f)).unwrap(),
-            std::fs::read(cpu.join(&f)).unwrap(),
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(cpu.join(f)).unwrap(),
             "{f}"
         );
     }
+    for k in 0..3 {
+        let f = format!("diffuse_{k:04}.ply");
+        assert_diffuse_close(&cpu.join(&f), &out.join(&f), 1e-4);
+    }
     let (sw, sc) = (stats(&out), stats(&cpu));
+    assert_eq!(sw.len(), sc.len());
     for (a, b) in sw.iter().zip(&sc) {
-        assert_eq!(a["diffuse"], b["diffuse"]);
         assert_eq!(a["fluid_particles"], b["fluid_particles"]);
+        for c in ["spray", "foam", "bubble"] {
+            let (x, y) = (
+                a["diffuse"][c].as_u64().unwrap(),
+                b["diffuse"][c].as_u64().unwrap(),
+            );
+            assert!(x.abs_diff(y) <= (y / 10).max(4), "{c}: {x} vs {y}");
+        }
     }
 }
 
