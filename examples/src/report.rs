@@ -739,25 +739,38 @@ fn mark_pareto(rows: &mut [Row]) {
     }
 }
 
+/// The CSV columns.
+const COLUMNS: [&str; 11] = [
+    "group", "setting", "stage", "backend", "ms", "rel_l2", "max_abs", "pixels", "mean_y",
+    "mean_ref", "pareto",
+];
+
+impl Row {
+    /// The row's cells in [`COLUMNS`] order, as the CSV and the printed table show them.
+    fn cells(&self) -> [String; 11] {
+        [
+            self.group.to_string(),
+            self.setting.clone(),
+            self.stage.to_string(),
+            self.backend.clone(),
+            format!("{:.4}", self.ms),
+            format!("{:.4e}", self.rel_l2),
+            format!("{:.4e}", self.max_abs),
+            self.pixels.to_string(),
+            format!("{:.5}", self.mean_y),
+            format!("{:.5}", self.mean_ref),
+            self.pareto.to_string(),
+        ]
+    }
+}
+
 fn write_outputs(dir: &Path, rows: &[Row]) -> Result<()> {
-    let mut csv = String::from(
-        "group,setting,stage,backend,ms,rel_l2,max_abs,pixels,mean_y,mean_ref,pareto\n",
-    );
+    let mut csv = COLUMNS.join(",") + "\n";
     for r in rows {
-        csv.push_str(&format!(
-            "{},\"{}\",{},{},{:.4},{:.4e},{:.4e},{},{:.5},{:.5},{}\n",
-            r.group,
-            r.setting,
-            r.stage,
-            r.backend,
-            r.ms,
-            r.rel_l2,
-            r.max_abs,
-            r.pixels,
-            r.mean_y,
-            r.mean_ref,
-            r.pareto
-        ));
+        let mut c = r.cells();
+        c[1] = format!("\"{}\"", c[1]);
+        csv.push_str(&c.join(","));
+        csv.push('\n');
     }
     // Both outputs exist in memory before anything is written.
     let svg = plot(rows)?;
@@ -808,8 +821,8 @@ fn plot(rows: &[Row]) -> Result<String> {
             .configure_mesh()
             .x_desc("median ms per frame (AN of each layer + ANL)")
             .y_desc("relative L2 error of y vs float64 (tight)")
-        .x_label_formatter(&|v| format!("{v}"))
-        .y_label_formatter(&|v| format!("{v:.0e}"))
+            .x_label_formatter(&|v| format!("{v}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(|e| fail(&e))?;
         let groups = [
@@ -867,33 +880,32 @@ fn plot(rows: &[Row]) -> Result<String> {
 }
 
 fn print_table(rows: &[Row]) {
-    println!(
-        "{:<11} {:<26} {:<9} {:<5} {:>10} {:>11} {:>11} {:>9} {:>8} {:>8} pareto",
-        "group",
-        "setting",
-        "stage",
-        "be",
-        "ms",
-        "rel_l2",
-        "max_abs",
-        "pixels",
-        "mean_y",
-        "mean_ref"
-    );
-    for r in rows {
-        println!(
-            "{:<11} {:<26} {:<9} {:<5} {:>10.3} {:>11.3e} {:>11.3e} {:>9} {:>8.4} {:>8.4} {}",
-            r.group,
-            r.setting,
-            r.stage,
-            r.backend,
-            r.ms,
-            r.rel_l2,
-            r.max_abs,
-            r.pixels,
-            r.mean_y,
-            r.mean_ref,
-            if r.pareto { "*" } else { "" }
-        );
+    let cells: Vec<[String; 11]> = rows.iter().map(Row::cells).collect();
+    let width = |c: usize| {
+        cells
+            .iter()
+            .map(|r| r[c].chars().count())
+            .chain([COLUMNS[c].len()])
+            .max()
+            .unwrap_or(0)
+    };
+    let widths: Vec<usize> = (0..COLUMNS.len()).map(width).collect();
+    let line = |r: &[String]| {
+        r.iter()
+            .zip(&widths)
+            .enumerate()
+            .map(|(c, (v, w))| {
+                if c < 4 {
+                    format!("{v:<w$}")
+                } else {
+                    format!("{v:>w$}")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!("{}", line(&COLUMNS.map(String::from)));
+    for r in &cells {
+        println!("{}", line(r));
     }
 }
