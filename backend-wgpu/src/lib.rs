@@ -66,12 +66,14 @@
 //! and classes equal to the CPU's; the kernel-weighted velocity summed in another fixed
 //! order, a few roundings apart), advection (bit-identical given the same samples; solids
 //! on the host, or none with [`WgpuBackend::advect_without_solids`]) and the stable
-//! compaction by a prefix sum.
+//! compaction by a prefix sum. [`diffuse::GpuDiffuse`] chains them into the CPU's
+//! `DiffuseSystem::step` with the pool kept on the device (`src/diffuse.rs`).
 #![warn(missing_docs)]
 
 mod buffers;
 mod capture;
 mod context;
+pub mod diffuse;
 mod error;
 mod guided;
 mod level;

@@ -75,8 +75,7 @@ use spindrift_core::params::SetError;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
 use spindrift_cpu::diffuse::{
-    ply_file_name, Aabb, DiffuseConfig, DragModel, FluidGrid, NoSolids, ProjectedGrid,
-    SceneGeometry,
+    ply_file_name, Aabb, DiffuseConfig, DragModel, FluidGrid, ProjectedGrid, SceneGeometry,
 };
 use std::collections::HashMap;
 use std::io::Write;
@@ -572,6 +571,7 @@ struct EnhanceStats {
     fluid_particles: usize,
     diffuse: DiffuseCounts,
     dropped_seeds: u64,
+    diffuse_backend: Option<&'static str>,
     max_speed: f32,
     front_x: Option<f32>,
     layers: usize,
@@ -794,6 +794,7 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
                 let g = spindrift_wgpu::WgpuBackend::new()?;
                 let mut e = Enhancer::with_backend(p.config, g)?;
                 e.use_gpu_capture();
+                e.use_gpu_diffuse()?;
                 enhance_frames(e, p, &a.output)
             }
             #[cfg(not(feature = "wgpu"))]
@@ -865,7 +866,7 @@ where
                 outside += 1;
             }
         }
-        let r = e.process(&pos, &vel, &NoSolids)?;
+        let r = e.process(&pos, &vel, None)?;
         let f_idx = k as u32;
         if let Some(sys) = e.diffuse() {
             if o.ply && f_idx.is_multiple_of(o.ply_every) {
@@ -898,6 +899,7 @@ where
             fluid_particles: pos.len(),
             diffuse: r.diffuse,
             dropped_seeds: r.dropped_seeds,
+            diffuse_backend: r.diffuse_backend,
             max_speed,
             front_x,
             layers: cfg.layers,

@@ -18,6 +18,13 @@
 //! conformance table); its velocities are exact fixed-point sums, within 7·10⁻⁸ of the
 //! CPU's float32 sums, so the analysis and the diffuse particles that follow may differ in
 //! their last bits.
+//!
+//! Where the diffuse stage runs is a [`DiffuseStage`]: the CPU's `DiffuseSystem` (the
+//! default) or, with the `wgpu` feature, [`WgpuDiffuse`] ([`Enhancer::use_gpu_diffuse`]:
+//! `spindrift_wgpu::diffuse::GpuDiffuse`, the pool on the device, read back once per frame
+//! for the files and the counts). Both split a frame into the same substeps and draw the
+//! same random numbers; the GPU's seeding decisions and pool order are the CPU's, its
+//! classification velocity a few roundings apart (`spindrift_wgpu::diffuse`).
 
 use crate::io::{finite_range, heat_map_png, write_atomic};
 use crate::scene::OutputDef;
@@ -30,7 +37,8 @@ use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, SceneScales};
 use spindrift_cpu::capture::{capture_frame, CaptureScratch, CaptureTimings, LayerCapture};
 use spindrift_cpu::diffuse::{
-    Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, LayerView, SceneGeometry, StepInput,
+    ClassCounts, Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, LayerView, NoSolids,
+    SceneGeometry, StepInput,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -95,6 +103,8 @@ pub struct Enhanced {
     pub diffuse: DiffuseCounts,
     /// Seeds dropped in the frame because the pool was full.
     pub dropped_seeds: u64,
+    /// Where the diffuse stage ran ([`DiffuseStage::backend_name`]; None while it is off).
+    pub diffuse_backend: Option<&'static str>,
     /// Stage timings.
     pub times: StageTimes,
 }
@@ -247,6 +257,149 @@ impl FrameCapture<spindrift_wgpu::WgpuBackend> for WgpuCapture {
     }
 }
 
+/// One frame of the diffuse stage: the fluid the particles sample, the analysed layers they
+/// are seeded from, the frame's length and the solids.
+#[derive(Clone, Copy)]
+pub struct DiffuseFrame<'a> {
+    /// Fluid particle positions, world units (the capture's frame).
+    pub positions: &'a [[f32; 3]],
+    /// Fluid particle velocities.
+    pub velocities: &'a [[f32; 3]],
+    /// The analysed layers, surface first.
+    pub layers: &'a [LayerView<'a>],
+    /// 1/fps, seconds.
+    pub frame_dt: f32,
+    /// The solids (None: none; the domain walls always bound the particles).
+    pub solids: Option<&'a dyn Collider>,
+}
+
+/// What one frame of the diffuse stage did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DiffuseFrameStats {
+    /// Living particles per class after the frame.
+    pub counts: ClassCounts,
+    /// Seeds dropped because the pool was full, summed over the substeps.
+    pub dropped_seeds: u64,
+    /// Diffuse substeps run.
+    pub steps: u32,
+}
+
+/// The substeps of a frame: as many as keep each no longer than `max_dt` (the emission
+/// stays linear in dt), at least one, all equal.
+pub fn diffuse_substeps(frame_dt: f32, max_dt: f32) -> (u32, f32) {
+    let n = (frame_dt / max_dt).ceil().max(1.0) as u32;
+    (n, frame_dt / n as f32)
+}
+
+/// Where the diffuse stage runs (see the module docs); `backend` is the enhancer's.
+pub trait DiffuseStage<B>: Send {
+    /// Advances the particles over one frame (seeding, classification, advection,
+    /// compaction per substep, [`diffuse_substeps`]).
+    fn frame(&mut self, backend: &B, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats>;
+    /// The living particles after the last frame, in pool order.
+    fn particles(&self) -> &[DiffuseParticle];
+    /// `"cpu"` or `"wgpu"` (written to `stats.jsonl` as `diffuse_backend`).
+    fn backend_name(&self) -> &'static str;
+}
+
+/// The diffuse stage on the CPU: `DiffuseSystem::step` per substep, whatever the backend.
+impl<B> DiffuseStage<B> for DiffuseSystem {
+    fn frame(&mut self, _backend: &B, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats> {
+        // Zero-copy views: [f32; 3] and glam's Vec3 are both 12-byte Pod.
+        let fluid_positions: &[Vec3] = bytemuck::cast_slice(f.positions);
+        let fluid_velocities: &[Vec3] = bytemuck::cast_slice(f.velocities);
+        let (n, dt) = diffuse_substeps(f.frame_dt, self.max_invariant_dt());
+        let mut out = DiffuseFrameStats {
+            steps: n,
+            ..DiffuseFrameStats::default()
+        };
+        for _ in 0..n {
+            let r = self.step(&StepInput {
+                fluid_positions,
+                fluid_velocities,
+                layers: f.layers,
+                dt,
+                collider: f.solids.unwrap_or(&NoSolids),
+            })?;
+            out.dropped_seeds += r.dropped_seeds as u64;
+            out.counts = r.counts;
+        }
+        Ok(out)
+    }
+    fn particles(&self) -> &[DiffuseParticle] {
+        DiffuseSystem::particles(self)
+    }
+    fn backend_name(&self) -> &'static str {
+        "cpu"
+    }
+}
+
+/// The diffuse stage on the GPU: `spindrift_wgpu::diffuse::GpuDiffuse` with the CPU
+/// system's parameters (so the same pool capacity, step indices and substeps); per frame
+/// one upload of the fluid and the layers (binned once), the substeps on the device, and
+/// one read-back of the pool for the files and the counts.
+#[cfg(feature = "wgpu")]
+#[derive(Debug)]
+pub struct WgpuDiffuse {
+    sys: spindrift_wgpu::diffuse::GpuDiffuse,
+}
+
+#[cfg(feature = "wgpu")]
+impl WgpuDiffuse {
+    /// The GPU twin of `cpu`, starting from its state (particles and step index).
+    pub fn from_cpu(g: &spindrift_wgpu::WgpuBackend, cpu: &DiffuseSystem) -> Result<Self> {
+        let c = cpu.config();
+        let geo = cpu.geometry();
+        let settings = spindrift_wgpu::diffuse::GpuDiffuseSettings {
+            seed: c.seed,
+            seeding: c.seeding,
+            grid: geo.grid,
+            particle_diameter: geo.particle_diameter,
+            classify: *cpu.classify_params(),
+            advect: *cpu.advect_params(),
+            capacity: cpu.capacity(),
+        };
+        let mut sys = spindrift_wgpu::diffuse::GpuDiffuse::new(g, settings)?;
+        sys.insert(g, DiffuseSystem::particles(cpu))?;
+        sys.set_step_index(cpu.step_index());
+        sys.read_back(g)?;
+        Ok(Self { sys })
+    }
+}
+
+#[cfg(feature = "wgpu")]
+impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
+    fn frame(
+        &mut self,
+        g: &spindrift_wgpu::WgpuBackend,
+        f: &DiffuseFrame<'_>,
+    ) -> Result<DiffuseFrameStats> {
+        self.sys.set_frame(
+            g,
+            bytemuck::cast_slice(f.positions),
+            bytemuck::cast_slice(f.velocities),
+            f.layers,
+        )?;
+        let (n, dt) = diffuse_substeps(f.frame_dt, self.sys.max_invariant_dt());
+        let mut out = DiffuseFrameStats {
+            steps: n,
+            ..DiffuseFrameStats::default()
+        };
+        for _ in 0..n {
+            let r = self.sys.step(g, dt, f.solids)?;
+            out.dropped_seeds += r.dropped_seeds as u64;
+        }
+        out.counts = spindrift_cpu::diffuse::count_classes(self.sys.read_back(g)?);
+        Ok(out)
+    }
+    fn particles(&self) -> &[DiffuseParticle] {
+        self.sys.particles()
+    }
+    fn backend_name(&self) -> &'static str {
+        "wgpu"
+    }
+}
+
 /// Capture, peeling, analysis and the diffuse stage of a sequence of particle frames.
 pub struct Enhancer<B: AnalysisBackend> {
     config: EnhancerConfig,
@@ -254,7 +407,7 @@ pub struct Enhancer<B: AnalysisBackend> {
     analyzer: Analyzer<B>,
     scratch: Vec<f32>,
     capture: Box<dyn FrameCapture<B>>,
-    diffuse: Option<DiffuseSystem>,
+    diffuse: Option<Box<dyn DiffuseStage<B>>>,
     frame: u32,
 }
 
@@ -263,6 +416,22 @@ impl Enhancer<spindrift_wgpu::WgpuBackend> {
     /// Captures and peels on the GPU from now on ([`WgpuCapture`]).
     pub fn use_gpu_capture(&mut self) {
         self.capture = Box::new(WgpuCapture::default());
+    }
+
+    /// Runs the diffuse stage on the GPU from now on ([`WgpuDiffuse`]; nothing when the
+    /// stage is off). Before the first frame; later the CPU system's state is carried
+    /// over, which `frame > 0` refuses rather than guess.
+    pub fn use_gpu_diffuse(&mut self) -> Result<()> {
+        if self.frame > 0 {
+            return Err(anyhow!("use_gpu_diffuse after frame {}", self.frame));
+        }
+        if let Some((c, geo)) = self.config.diffuse {
+            let cpu = DiffuseSystem::new(c, geo).map_err(|e| anyhow!("diffuse: {e}"))?;
+            let gpu = WgpuDiffuse::from_cpu(&self.backend, &cpu)
+                .map_err(|e| anyhow!("diffuse (wgpu): {e}"))?;
+            self.diffuse = Some(Box::new(gpu));
+        }
+        Ok(())
     }
 }
 
@@ -275,7 +444,8 @@ where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     /// Builds the analyzer on `backend` and the diffuse system (the diffuse stage runs on
-    /// the CPU; the capture too, unless `use_gpu_capture` says otherwise).
+    /// the CPU, unless `use_gpu_diffuse` says otherwise; the capture too, unless
+    /// `use_gpu_capture` does).
     pub fn with_backend(config: EnhancerConfig, backend: B) -> Result<Self> {
         let dims = config.capture.dims();
         let analyzer = Analyzer::new(&backend, dims, config.layers, config.params, config.scales)
@@ -284,7 +454,9 @@ where
             return Err(anyhow!("fps = {}: must be positive", config.fps));
         }
         let diffuse = match config.diffuse {
-            Some((c, g)) => Some(DiffuseSystem::new(c, g).map_err(|e| anyhow!("diffuse: {e}"))?),
+            Some((c, g)) => Some(Box::new(
+                DiffuseSystem::new(c, g).map_err(|e| anyhow!("diffuse: {e}"))?,
+            ) as Box<dyn DiffuseStage<B>>),
             None => None,
         };
         Ok(Self {
@@ -303,9 +475,15 @@ where
         &self.config
     }
 
-    /// The diffuse system (None when the diffuse stage is off).
-    pub fn diffuse(&self) -> Option<&DiffuseSystem> {
-        self.diffuse.as_ref()
+    /// The living diffuse particles after the last frame, in pool order (None when the
+    /// diffuse stage is off).
+    pub fn diffuse(&self) -> Option<&[DiffuseParticle]> {
+        self.diffuse.as_ref().map(|d| d.particles())
+    }
+
+    /// Where the diffuse stage runs: `"cpu"`, `"wgpu"` (None when it is off).
+    pub fn diffuse_backend(&self) -> Option<&'static str> {
+        self.diffuse.as_ref().map(|d| d.backend_name())
     }
 
     /// Frames processed so far.
@@ -316,12 +494,12 @@ where
     /// One frame: capture and peel `pos`/`vel` (world units, the capture's frame), analyse
     /// every layer, then seed, classify and advect the diffuse particles over 1/fps
     /// against the fluid `pos`/`vel` (whose velocity the diffuse particles sample) and
-    /// `collider` (the domain walls always bound them).
+    /// `solids` (None: none; the domain walls always bound them).
     pub fn process(
         &mut self,
         pos: &[[f32; 3]],
         vel: &[[f32; 3]],
-        collider: &dyn Collider,
+        solids: Option<&dyn Collider>,
     ) -> Result<Enhanced> {
         let c = &self.config;
         let b = &self.backend;
@@ -370,9 +548,6 @@ where
         let (mut counts, mut dropped) = (DiffuseCounts::default(), 0u64);
         if let Some(sys) = self.diffuse.as_mut() {
             let clock = Instant::now();
-            // Zero-copy views: [f32; 3] and glam's Vec3 are both 12-byte Pod.
-            let fluid_pos: &[Vec3] = bytemuck::cast_slice(pos);
-            let fluid_vel: &[Vec3] = bytemuck::cast_slice(vel);
             let views: Vec<LayerView<'_>> = layers
                 .iter()
                 .zip(&y)
@@ -382,27 +557,23 @@ where
                     y,
                 })
                 .collect();
-            let frame_dt = (1.0 / c.fps) as f32;
-            let n = (frame_dt / sys.max_invariant_dt()).ceil().max(1.0) as u32;
-            let mut last = None;
-            for _ in 0..n {
-                let r = sys
-                    .step(&StepInput {
-                        fluid_positions: fluid_pos,
-                        fluid_velocities: fluid_vel,
+            let r = sys
+                .frame(
+                    b,
+                    &DiffuseFrame {
+                        positions: pos,
+                        velocities: vel,
                         layers: &views,
-                        dt: frame_dt / n as f32,
-                        collider,
-                    })
-                    .map_err(|e| anyhow!("frame {}: diffuse: {e}", self.frame))?;
-                dropped += r.dropped_seeds as u64;
-                last = Some(r);
-            }
-            let k = last.map(|r| r.counts).unwrap_or_default();
+                        frame_dt: (1.0 / c.fps) as f32,
+                        solids,
+                    },
+                )
+                .map_err(|e| anyhow!("frame {}: diffuse: {e}", self.frame))?;
+            dropped = r.dropped_seeds;
             counts = DiffuseCounts {
-                spray: k.spray as u64,
-                foam: k.foam as u64,
-                bubble: k.bubble as u64,
+                spray: r.counts.spray as u64,
+                foam: r.counts.foam as u64,
+                bubble: r.counts.bubble as u64,
             };
             t.dp = ms(clock);
             t.dpp = if multi { t.dp } else { 0.0 };
@@ -413,21 +584,21 @@ where
             y,
             diffuse: counts,
             dropped_seeds: dropped,
+            diffuse_backend: self.diffuse_backend(),
             times: t,
         })
     }
 }
 
-/// Writes the living diffuse particles of `sys` as `diffuse_NNNN.ply` content, moved by
+/// Writes the living diffuse particles `sys` as `diffuse_NNNN.ply` content, moved by
 /// `offset` (the capture frame's origin in the caller's world; zero for `run`).
-pub fn write_diffuse_ply(path: &Path, sys: &DiffuseSystem, offset: Vec3) -> Result<()> {
+pub fn write_diffuse_ply(path: &Path, sys: &[DiffuseParticle], offset: Vec3) -> Result<()> {
     write_atomic(path, |file| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         if offset == Vec3::ZERO {
-            sys.write_ply(&mut w)?;
+            spindrift_cpu::diffuse::write_ply(&mut w, sys)?;
         } else {
             let moved: Vec<DiffuseParticle> = sys
-                .particles()
                 .iter()
                 .map(|p| DiffuseParticle {
                     position: (p.pos() + offset).to_array(),
@@ -441,21 +612,19 @@ pub fn write_diffuse_ply(path: &Path, sys: &DiffuseSystem, offset: Vec3) -> Resu
     })
 }
 
-/// Writes `preview_NNNN.png`: the fluid and the diffuse particles of `sys` in a domain of
+/// Writes `preview_NNNN.png`: the fluid and the diffuse particles `sys` in a domain of
 /// `size` (capture frame).
 pub fn write_frame_preview(
     path: &Path,
     size: [f32; 3],
     fluid: &[[f32; 3]],
-    sys: &DiffuseSystem,
+    sys: &[DiffuseParticle],
 ) -> Result<()> {
     crate::preview::write_preview(
         path,
         size,
         fluid,
-        sys.positions()
-            .zip(sys.classes())
-            .map(|(p, c)| (p.to_array(), c)),
+        sys.iter().map(|p| (p.position, p.class())),
     )
 }
 

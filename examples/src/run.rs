@@ -26,8 +26,8 @@ use spindrift_core::particles::bulk_count;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
-    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseSystem, DragModel, NoSolids,
-    ProjectedGrid, SceneGeometry,
+    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseParticle, DragModel, ProjectedGrid,
+    SceneGeometry,
 };
 use spindrift_cpu::flip::{FlipSolver, StepTimings};
 use spindrift_cpu::CpuBackend;
@@ -75,6 +75,8 @@ pub struct FrameStats {
     pub diffuse: DiffuseCounts,
     /// Seeds dropped because the diffuse pool was full.
     pub dropped_seeds: u64,
+    /// Where the diffuse stage ran: "cpu" or "wgpu" (null: diffuse off).
+    pub diffuse_backend: Option<&'static str>,
     /// Largest fluid particle speed (m/s).
     pub max_speed: f32,
     /// Largest x of the fluid particles within 2·d_p of the floor (null: none there).
@@ -229,7 +231,8 @@ where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     /// Builds the solver (seeding the fluid) and the analyzer on `backend` (the FLIP
-    /// solver, the capture and the diffuse stage run on the CPU either way).
+    /// solver runs on the CPU; the capture and the diffuse stage too, unless
+    /// `use_gpu_capture` and `use_gpu_diffuse` move them to the GPU).
     pub fn with_backend(scene: Scene, backend: B) -> Result<Self> {
         let mut solver = FlipSolver::new(scene.flip, scene.solids.clone(), scene.emitters.clone())
             .map_err(|e| anyhow!("{e}"))?;
@@ -247,8 +250,8 @@ where
         &self.scene
     }
 
-    /// The diffuse system (None when `[diffuse] enabled = false`).
-    pub fn diffuse(&self) -> Option<&DiffuseSystem> {
+    /// The living diffuse particles (None when `[diffuse] enabled = false`).
+    pub fn diffuse(&self) -> Option<&[DiffuseParticle]> {
         self.enhancer.diffuse()
     }
 
@@ -267,12 +270,11 @@ where
             .advance_frame((1.0 / s.fps) as f32)
             .map_err(|e| anyhow!("frame {frame}: {e}"))?;
         let flip_ms = ms(clock);
-        let no_solids = NoSolids;
         let solids = SolverSolids(&self.solver);
-        let collider: &dyn Collider = if s.solids.is_empty() {
-            &no_solids
+        let collider: Option<&dyn Collider> = if s.solids.is_empty() {
+            None
         } else {
-            &solids
+            Some(&solids)
         };
         let e =
             self.enhancer
@@ -293,6 +295,7 @@ where
             fluid_particles: self.solver.particle_count(),
             diffuse: e.diffuse,
             dropped_seeds: e.dropped_seeds,
+            diffuse_backend: e.diffuse_backend,
             max_speed: self.solver.max_speed(),
             front_x,
             layers: s.layers,
@@ -374,11 +377,12 @@ pub fn main(a: RunArgs) -> Result<()> {
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
-                // Capture, peeling and the analysis run on the GPU; FLIP and diffuse stay on
-                // the CPU.
+                // Capture, peeling, the analysis and the diffuse stage run on the GPU; FLIP
+                // stays on the CPU.
                 let g = spindrift_wgpu::WgpuBackend::new()?;
                 let mut pipe = Pipeline::with_backend(scene, g)?;
                 pipe.use_gpu_capture();
+                pipe.use_gpu_diffuse()?;
                 run_frames(pipe, &out_dir)
             }
             #[cfg(not(feature = "wgpu"))]
@@ -392,6 +396,12 @@ impl Pipeline<spindrift_wgpu::WgpuBackend> {
     /// Captures and peels on the GPU from now on (`Enhancer::use_gpu_capture`).
     pub fn use_gpu_capture(&mut self) {
         self.enhancer.use_gpu_capture();
+    }
+
+    /// Runs the diffuse stage on the GPU from now on (`Enhancer::use_gpu_diffuse`; before
+    /// the first frame).
+    pub fn use_gpu_diffuse(&mut self) -> Result<()> {
+        self.enhancer.use_gpu_diffuse()
     }
 }
 

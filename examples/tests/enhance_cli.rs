@@ -739,8 +739,10 @@ fn enhance_backend_wgpu_matches_cpu_or_is_refused() {
         }
         panic!("enhance --backend wgpu failed: {err}");
     }
-    // Capture, peeling and the analysis on the GPU: depths bit-identical, velocities within
-    // 7e-8 (conformance `capture_*`), so the diffuse particles are close, not identical
+    // Capture, peeling, the analysis and the diffuse stage on the GPU: depths
+    // bit-identical, velocities within 7e-8 (conformance `capture_*`), the seeding decisions
+    // and the pool order the CPU's, the classification velocity a few roundings apart
+    // (conformance `classify_*`), so the diffuse particles are close, not identical
     // (`assert_diffuse_close`).
     let cpu = t.path().join("cpu");
     ok(&args(&cpu, "cpu")
@@ -753,7 +755,18 @@ fn enhance_backend_wgpu_matches_cpu_or_is_refused() {
     for (a, b) in fc.iter().zip(&fg) {
         assert_diffuse_close(a, b, 1e-4);
     }
-    for (a, b) in stats(&gpu).iter().zip(&stats(&cpu)) {
+    let (sg, sc) = (stats(&gpu), stats(&cpu));
+    assert_eq!(sg.len(), 4);
+    assert_eq!(sg.len(), sc.len());
+    // Something to compare: the splash makes particles.
+    assert!(
+        sc.iter().any(|l| class_counts(l).iter().sum::<u64>() > 0),
+        "no diffuse particles"
+    );
+    for (a, b) in sg.iter().zip(&sc) {
+        // The diffuse stage ran on the device, not on the CPU.
+        assert_eq!(a["diffuse_backend"], "wgpu", "{a}");
+        assert_eq!(b["diffuse_backend"], "cpu", "{b}");
         for (x, y) in class_counts(a).iter().zip(class_counts(b)) {
             assert!(x.abs_diff(y) <= (y / 10).max(4), "{x} vs {y}");
         }

@@ -82,6 +82,7 @@ fn run_writes_stats_ply_and_heat_maps() {
             "and",
             "anl",
             "dpp",
+            "diffuse_backend",
         ] {
             assert!(line.get(key).is_some(), "frame {k}: no `{key}` in {line}");
         }
@@ -266,20 +267,27 @@ fn assert_diffuse_close(cpu: &Path, gpu: &Path, tol: f32) {
     );
 }
 
+/// Frames of the wgpu-against-CPU run: with μ = 1 the reduced dam break seeds from frame 0
+/// (`run_diffuse.rs`), so every frame has diffuse particles to compare.
+const WGPU_FRAMES: usize = 6;
+
 #[test]
 fn run_backend_wgpu_matches_cpu_or_is_refused() {
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("w");
+    let frames = WGPU_FRAMES.to_string();
     let args = |dir: &Path, backend: &'static str| -> Vec<String> {
         [
             "run",
             "dam-break",
             "--frames",
-            "3",
+            &frames,
             "--backend",
             backend,
             "--set",
             SMALL,
+            "--set",
+            "analysis.mu=1",
             "--set",
             "output.preview=false",
             "--output",
@@ -307,9 +315,11 @@ fn run_backend_wgpu_matches_cpu_or_is_refused() {
         }
         panic!("run --backend wgpu failed: {err}");
     }
-    // Capture and peeling run on the GPU: depths bit-identical to the CPU's, velocities
-    // within 7e-8 (conformance `capture_*`), so the depth heat maps are byte-identical and
-    // the diffuse particles close (see `assert_diffuse_close`).
+    // Capture, peeling and the diffuse stage run on the GPU: depths bit-identical to the
+    // CPU's, velocities within 7e-8 (conformance `capture_*`), so the depth heat maps are
+    // byte-identical and the diffuse particles close (see `assert_diffuse_close`); the
+    // seeding decisions and the pool order are the CPU's, the classification velocity
+    // a few roundings apart (conformance `classify_*`).
     let cpu = t.path().join("c");
     let ca = args(&cpu, "cpu");
     let o = spindrift(&ca.iter().map(|s| s.as_str()).collect::<Vec<_>>());
@@ -333,13 +343,25 @@ fn run_backend_wgpu_matches_cpu_or_is_refused() {
             "{f}"
         );
     }
-    for k in 0..3 {
+    for k in 0..WGPU_FRAMES {
         let f = format!("diffuse_{k:04}.ply");
         assert_diffuse_close(&cpu.join(&f), &out.join(&f), 1e-4);
     }
     let (sw, sc) = (stats(&out), stats(&cpu));
+    assert_eq!(sw.len(), WGPU_FRAMES);
     assert_eq!(sw.len(), sc.len());
+    // Something to compare: particles alive at the end (the run makes about 40).
+    let total = |l: &serde_json::Value| -> u64 {
+        ["spray", "foam", "bubble"]
+            .iter()
+            .map(|c| l["diffuse"][c].as_u64().unwrap())
+            .sum()
+    };
+    assert!(total(&sc[WGPU_FRAMES - 1]) >= 10, "{}", sc[WGPU_FRAMES - 1]);
     for (a, b) in sw.iter().zip(&sc) {
+        // The diffuse stage ran on the device, not on the CPU.
+        assert_eq!(a["diffuse_backend"], "wgpu", "{a}");
+        assert_eq!(b["diffuse_backend"], "cpu", "{b}");
         assert_eq!(a["fluid_particles"], b["fluid_particles"]);
         for c in ["spray", "foam", "bubble"] {
             let (x, y) = (
