@@ -72,8 +72,14 @@ pub struct TableRow {
     pub dpp: Option<f64>,
 }
 
-/// Runs `scene` for `warmup + frames` frames on backend `b` and takes the medians.
-fn measure<B: AnalysisBackend>(scene: Scene, b: B, a: &TableArgs) -> Result<TableRow>
+/// Runs `scene` for `warmup + frames` frames on backend `b` (after `prepare`, which moves
+/// the backend's optional stages onto it) and takes the medians.
+fn measure<B: AnalysisBackend>(
+    scene: Scene,
+    b: B,
+    a: &TableArgs,
+    prepare: impl FnOnce(&mut Pipeline<B>) -> Result<()>,
+) -> Result<TableRow>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
@@ -97,6 +103,7 @@ where
         dpp: None,
     };
     let mut p = Pipeline::with_backend(scene, b)?;
+    prepare(&mut p)?;
     let mut stats: Vec<(FrameStats, f64)> = Vec::new();
     for k in 0..a.warmup + a.frames {
         let t = Instant::now();
@@ -160,11 +167,16 @@ where
 
 fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs) -> Result<TableRow> {
     match backend {
-        BackendChoice::Cpu => measure(scene, spindrift_cpu::CpuBackend::new(), a),
+        BackendChoice::Cpu => measure(scene, spindrift_cpu::CpuBackend::new(), a, |_| Ok(())),
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
-                measure(scene, spindrift_wgpu::WgpuBackend::new()?, a)
+                // The same stages on the GPU as `run --backend wgpu`: analysis, capture and
+                // peeling, the diffuse stage (FLIP stays on the CPU).
+                measure(scene, spindrift_wgpu::WgpuBackend::new()?, a, |p| {
+                    p.use_gpu_capture();
+                    p.use_gpu_diffuse()
+                })
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
