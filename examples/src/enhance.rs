@@ -74,9 +74,7 @@ use spindrift_core::level::MAX_LAYERS;
 use spindrift_core::params::SetError;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
-use spindrift_cpu::diffuse::{
-    ply_file_name, Aabb, DiffuseConfig, DragModel, FluidGrid, ProjectedGrid, SceneGeometry,
-};
+use spindrift_cpu::diffuse::{ply_file_name, Aabb, FluidGrid, ProjectedGrid, SceneGeometry};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -695,27 +693,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     }
     scales.validate().map_err(|e| anyhow!("analysis: {e}"))?;
     let d = &st.diffuse;
-    let mut c = DiffuseConfig {
-        seed: a.seed,
-        n_max: d.n_max,
-        k_b: d.buoyancy,
-        gravity: st.gravity,
-        ..DiffuseConfig::default()
-    };
-    c.seeding.rate = d.rate;
-    c.seeding.n_seed = d.n_seed;
-    c.seeding.y_min = d.y_min;
-    c.seeding.emission_scale = d.emission;
-    c.seeding.lifetime_scale = d.lifetime;
-    c.drag = match d.drag.as_str() {
-        "exact" => DragModel::Rate {
-            c_d: d.drag_coefficient,
-        },
-        "per-step" => DragModel::PerStep {
-            k_d: d.drag_coefficient,
-        },
-        other => bail!("diffuse.drag: expected \"exact\" or \"per-step\", got \"{other}\""),
-    };
+    let mut c = st.diffuse.to_config(a.seed, st.gravity)?;
     let (bulk, bulk_from) = match (st.bulk_count, &bulk_frame) {
         (Some(b), _) => (b, "diffuse.bulk_count"),
         (None, Some(f)) => (

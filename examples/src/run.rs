@@ -26,8 +26,7 @@ use spindrift_core::particles::bulk_count;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
-    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseParticle, DragModel, ProjectedGrid,
-    SceneGeometry,
+    ply_file_name, Aabb, Collider, DiffuseConfig, DiffuseParticle, ProjectedGrid, SceneGeometry,
 };
 use spindrift_cpu::flip::{FlipSolver, StepTimings};
 use spindrift_cpu::CpuBackend;
@@ -156,28 +155,9 @@ impl Collider for SolverSolids<'_> {
 /// The diffuse system's configuration from the scene's `[diffuse]` section, with the
 /// classification's bulk count derived from the FLIP particle density.
 pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
-    let d = &s.diffuse;
-    let mut c = DiffuseConfig {
-        seed: s.flip.seed,
-        n_max: d.n_max,
-        k_b: d.buoyancy,
-        gravity: Vec3::from_array(s.flip.gravity),
-        ..DiffuseConfig::default()
-    };
-    c.seeding.rate = d.rate;
-    c.seeding.n_seed = d.n_seed;
-    c.seeding.y_min = d.y_min;
-    c.seeding.emission_scale = d.emission;
-    c.seeding.lifetime_scale = d.lifetime;
-    c.drag = match d.drag.as_str() {
-        "exact" => DragModel::Rate {
-            c_d: d.drag_coefficient,
-        },
-        "per-step" => DragModel::PerStep {
-            k_d: d.drag_coefficient,
-        },
-        other => bail!("diffuse.drag: expected \"exact\" or \"per-step\", got \"{other}\""),
-    };
+    let mut c = s
+        .diffuse
+        .to_config(s.flip.seed, Vec3::from_array(s.flip.gravity))?;
     let dx = s.flip.grid.dx;
     let ppc = (s.flip.particles_per_axis as f32).powi(3);
     c.thresholds.bulk_count = bulk_count(

@@ -40,6 +40,7 @@ use spindrift_core::flip::{MacGrid, SphereMotion};
 use spindrift_core::level::MAX_LAYERS;
 use spindrift_core::params::SetError;
 use spindrift_core::{AnalysisParams, SceneScales};
+use spindrift_cpu::diffuse::{DiffuseConfig, DragModel};
 use spindrift_cpu::flip::{
     Emitter, FlipConfig, FluidBox, HeightField, Preconditioner, PressureConfig, Solid,
 };
@@ -287,6 +288,36 @@ pub struct DiffuseDef {
     pub drag: String,
     /// c_d (per τ) for "exact", k_d for "per-step".
     pub drag_coefficient: f32,
+}
+
+impl DiffuseDef {
+    /// The diffuse system's configuration of these keys (the classification's bulk count
+    /// is left at its default: `run` derives it from the FLIP density, `enhance` from the
+    /// particles). Not validated: the caller sets the bulk count first.
+    pub fn to_config(&self, seed: u32, gravity: glam::Vec3) -> Result<DiffuseConfig> {
+        let mut c = DiffuseConfig {
+            seed,
+            n_max: self.n_max,
+            k_b: self.buoyancy,
+            gravity,
+            ..DiffuseConfig::default()
+        };
+        c.seeding.rate = self.rate;
+        c.seeding.n_seed = self.n_seed;
+        c.seeding.y_min = self.y_min;
+        c.seeding.emission_scale = self.emission;
+        c.seeding.lifetime_scale = self.lifetime;
+        c.drag = match self.drag.as_str() {
+            "exact" => DragModel::Rate {
+                c_d: self.drag_coefficient,
+            },
+            "per-step" => DragModel::PerStep {
+                k_d: self.drag_coefficient,
+            },
+            other => bail!("diffuse.drag: expected \"exact\" or \"per-step\", got \"{other}\""),
+        };
+        Ok(c)
+    }
 }
 impl Default for DiffuseDef {
     fn default() -> Self {
