@@ -7,7 +7,7 @@
 //! each particle's result depends only on its own position, so the order changes nothing
 //! but the speed.
 
-use super::grid::{clone_atomics, counting_sort, FluidGrid, SortScratch};
+use super::grid::{clone_atomics, counting_sort_by, FluidGrid, SortScratch};
 use crate::CpuError;
 use rayon::prelude::*;
 use spindrift_core::diffuse::classify;
@@ -21,7 +21,7 @@ pub struct ClassifyScratch {
     keys: Vec<u32>,
     start: Vec<u32>,
     order: Vec<AtomicU32>,
-    rank: Vec<AtomicU32>,
+    rank: Vec<u32>,
     sorted: Vec<glam::Vec3>,
     sort: SortScratch,
     out: Vec<(u32, [f32; 4])>,
@@ -29,14 +29,34 @@ pub struct ClassifyScratch {
 
 impl Clone for ClassifyScratch {
     fn clone(&self) -> Self {
+        self.clone_with_room(0)
+    }
+}
+
+/// A copy of `v` with room for `n` elements.
+fn with_room<T: Clone>(v: &[T], n: usize) -> Vec<T> {
+    let mut c = Vec::with_capacity(v.len().max(n));
+    c.extend_from_slice(v);
+    c
+}
+
+impl ClassifyScratch {
+    /// A copy with room for `n` particles in every buffer (so that a copied system does
+    /// not reallocate them in its next steps).
+    pub(crate) fn clone_with_room(&self, n: usize) -> Self {
+        let atomics = |v: &[AtomicU32]| {
+            let mut c = Vec::with_capacity(v.len().max(n));
+            c.extend(clone_atomics(v));
+            c
+        };
         Self {
-            keys: self.keys.clone(),
+            keys: with_room(&self.keys, n),
             start: self.start.clone(),
-            order: clone_atomics(&self.order),
-            rank: clone_atomics(&self.rank),
+            order: atomics(&self.order),
+            rank: with_room(&self.rank, n),
             sort: self.sort.clone(),
-            sorted: self.sorted.clone(),
-            out: self.out.clone(),
+            sorted: with_room(&self.sorted, n),
+            out: with_room(&self.out, n),
         }
     }
 }
@@ -57,15 +77,19 @@ pub fn classify_particles(
     let spec = *grid.spec();
     let (r, th) = (params.radius, params.thresholds);
     let s = scratch;
-    particles
-        .par_iter()
-        .with_min_len(4096)
-        .map(|p| grid.cell_of(p.pos()) as u32)
-        .collect_into_vec(&mut s.keys);
-    counting_sort(&s.keys, spec.len(), &mut s.start, &mut s.order, &mut s.sort);
+    let parts: &[DiffuseParticle] = particles;
+    counting_sort_by(
+        n,
+        |i| grid.cell_of(parts[i].pos()) as u32,
+        spec.len(),
+        &mut s.keys,
+        &mut s.start,
+        &mut s.order,
+        Some(&mut s.rank),
+        &mut s.sort,
+    );
     // Gather the query positions in cell order first: independent loads the memory system
     // overlaps, instead of one dependent miss per query inside the search.
-    let parts: &[DiffuseParticle] = particles;
     s.order
         .par_iter()
         .with_min_len(4096)
@@ -82,13 +106,7 @@ pub fn classify_particles(
             )
         })
         .collect_into_vec(&mut s.out);
-    s.rank.resize_with(n, || AtomicU32::new(0));
-    let rank: &[AtomicU32] = &s.rank;
-    s.order
-        .par_iter()
-        .enumerate()
-        .with_min_len(4096)
-        .for_each(|(j, i)| rank[i.load(Relaxed) as usize].store(j as u32, Relaxed));
+    let rank: &[u32] = &s.rank;
     let out = &s.out;
     let counts = particles
         .par_iter_mut()
@@ -96,7 +114,7 @@ pub fn classify_particles(
         .zip(rank.par_iter())
         .with_min_len(4096)
         .map(|((p, smp), j)| {
-            let (class, enc) = out[j.load(Relaxed) as usize];
+            let (class, enc) = out[*j as usize];
             p.class = class;
             smp.copy_from_slice(&enc);
             let mut c = ClassCounts::default();

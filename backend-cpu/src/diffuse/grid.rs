@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use spindrift_core::particles::{HashGridSpec, MAX_HASH_CELLS};
 use spindrift_core::CoreError;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
-use wide::{f32x4 as fvec, CmpLt};
+use wide::{f32x4 as fvec, i32x4 as ivec, CmpLt};
 
 /// Keys per chunk below which the sort does not split the work.
 const MIN_CHUNK: usize = 16_384;
@@ -57,29 +57,92 @@ pub fn counting_sort(
     order: &mut Vec<AtomicU32>,
     scratch: &mut SortScratch,
 ) {
-    let n = keys.len();
-    start.clear();
-    start.resize(cells + 1, 0);
-    order.resize_with(n, || AtomicU32::new(0));
+    let (chunks, chunk_len) = split(keys.len(), cells);
+    let hist = &mut scratch.hist;
+    hist.clear();
+    hist.resize(chunks * cells, 0);
+    // 1. Per-chunk histograms.
+    if chunk_len > 0 {
+        hist.par_chunks_mut(cells)
+            .zip(keys.par_chunks(chunk_len))
+            .for_each(|(h, ks)| {
+                for &k in ks {
+                    h[k as usize] += 1;
+                }
+            });
+    }
+    scatter(keys, cells, chunk_len, start, order, None, hist);
+}
+
+/// [`counting_sort`] of the keys `key(0..n)` (each `< cells`), also written to `keys`:
+/// the keys and the histograms in one pass. With `rank`, also the inverse permutation:
+/// `order[rank[i]] == i` (written in index order, as the scatter finds the slots).
+#[allow(clippy::too_many_arguments)]
+pub fn counting_sort_by<K>(
+    n: usize,
+    key: K,
+    cells: usize,
+    keys: &mut Vec<u32>,
+    start: &mut Vec<u32>,
+    order: &mut Vec<AtomicU32>,
+    rank: Option<&mut Vec<u32>>,
+    scratch: &mut SortScratch,
+) where
+    K: Fn(usize) -> u32 + Sync,
+{
+    let (chunks, chunk_len) = split(n, cells);
+    keys.resize(n, 0);
+    let hist = &mut scratch.hist;
+    hist.clear();
+    hist.resize(chunks * cells, 0);
+    if chunk_len > 0 {
+        hist.par_chunks_mut(cells)
+            .zip(keys.par_chunks_mut(chunk_len))
+            .enumerate()
+            .for_each(|(p, (h, ks))| {
+                for (i, k) in ks.iter_mut().enumerate() {
+                    *k = key(p * chunk_len + i);
+                    h[*k as usize] += 1;
+                }
+            });
+    }
+    scatter(keys, cells, chunk_len, start, order, rank, hist);
+}
+
+/// Chunks (and keys per chunk, 0 without keys) of a sort of `n` keys into `cells` cells:
+/// one per thread, none below [`MIN_CHUNK`] keys, at most [`MAX_HIST`] histogram entries.
+fn split(n: usize, cells: usize) -> (usize, usize) {
     if n == 0 {
-        return;
+        return (0, 0);
     }
     let chunks = (n / MIN_CHUNK)
         .clamp(1, rayon::current_num_threads().max(1))
         .min((MAX_HIST / cells.max(1)).max(1));
     let chunk_len = n.div_ceil(chunks);
-    let chunks = n.div_ceil(chunk_len);
-    let hist = &mut scratch.hist;
-    hist.clear();
-    hist.resize(chunks * cells, 0);
-    // 1. Per-chunk histograms.
-    hist.par_chunks_mut(cells)
-        .zip(keys.par_chunks(chunk_len))
-        .for_each(|(h, ks)| {
-            for &k in ks {
-                h[k as usize] += 1;
-            }
-        });
+    (n.div_ceil(chunk_len), chunk_len)
+}
+
+/// Steps 2 and 3 of the counting sorts, from the per-chunk histograms `hist`.
+fn scatter(
+    keys: &[u32],
+    cells: usize,
+    chunk_len: usize,
+    start: &mut Vec<u32>,
+    order: &mut Vec<AtomicU32>,
+    mut rank: Option<&mut Vec<u32>>,
+    hist: &mut [u32],
+) {
+    let n = keys.len();
+    start.clear();
+    start.resize(cells + 1, 0);
+    order.resize_with(n, || AtomicU32::new(0));
+    if let Some(r) = rank.as_deref_mut() {
+        r.resize(n, 0);
+    }
+    if n == 0 {
+        return;
+    }
+    let chunks = hist.len() / cells.max(1);
     // 2. Offsets, cell-major and chunk-minor: chunk p's particles of cell c follow those
     //    of chunks < p, which hold the smaller indices.
     let mut run = 0u32;
@@ -95,17 +158,29 @@ pub fn counting_sort(
     start[cells] = run;
     // 3. Scatter, each chunk in index order into its own slots.
     let order_ref: &[AtomicU32] = order;
-    hist.par_chunks_mut(cells)
-        .zip(keys.par_chunks(chunk_len))
-        .enumerate()
-        .for_each(|(p, (h, ks))| {
-            let base = p * chunk_len;
-            for (i, &k) in ks.iter().enumerate() {
-                let o = &mut h[k as usize];
-                order_ref[*o as usize].store((base + i) as u32, Relaxed);
-                *o += 1;
+    let scatter_chunk = |p: usize, h: &mut [u32], ks: &[u32], mut rk: Option<&mut [u32]>| {
+        let base = p * chunk_len;
+        for (i, &k) in ks.iter().enumerate() {
+            let o = &mut h[k as usize];
+            order_ref[*o as usize].store((base + i) as u32, Relaxed);
+            if let Some(rk) = rk.as_deref_mut() {
+                rk[i] = *o;
             }
-        });
+            *o += 1;
+        }
+    };
+    if let Some(rank) = rank {
+        hist.par_chunks_mut(cells)
+            .zip(keys.par_chunks(chunk_len))
+            .zip(rank.par_chunks_mut(chunk_len))
+            .enumerate()
+            .for_each(|(p, ((h, ks), rk))| scatter_chunk(p, h, ks, Some(rk)));
+    } else {
+        hist.par_chunks_mut(cells)
+            .zip(keys.par_chunks(chunk_len))
+            .enumerate()
+            .for_each(|(p, (h, ks))| scatter_chunk(p, h, ks, None));
+    }
 }
 
 /// Lanes of the neighbour loops: each contiguous run of candidates is taken in blocks of
@@ -264,16 +339,14 @@ impl FluidGrid {
         self.spec = fitted_spec(lo, hi, self.base_cell);
         self.inv_cell = self.spec.cell.recip();
         let (spec, inv) = (self.spec, self.inv_cell);
-        (0..n)
-            .into_par_iter()
-            .with_min_len(4096)
-            .map(|i| spec.index(spec.coords_inv(pos(i), inv)) as u32)
-            .collect_into_vec(&mut self.keys);
-        counting_sort(
-            &self.keys,
+        counting_sort_by(
+            n,
+            |i| spec.index(spec.coords_inv(pos(i), inv)) as u32,
             spec.len(),
+            &mut self.keys,
             &mut self.start,
             &mut self.order,
+            None,
             &mut self.scratch,
         );
         let order: &[AtomicU32] = &self.order;
@@ -305,18 +378,27 @@ impl FluidGrid {
         Ok(())
     }
 
-    /// Calls `f` with the sorted-index ranges of the cells a ball of radius `r` around
-    /// `p` can touch (cells are at least `r` in y and z, `r/X_SPLIT` in x): per (y, z) row
-    /// of the 3×3 around `p`, the contiguous run of cells its chord spans in x; rows the
-    /// ball misses are skipped. Nothing for a ball that misses the fluid's bounding box
-    /// (also for NaN). A point outside the grid gets whole rows (its clamped cells may hold
-    /// particles beyond the cells' own boxes).
+    /// The sorted-index ranges of the cells a ball of radius `r` around `p` can touch
+    /// (cells are at least `r` in y and z, `r/X_SPLIT` in x): per (y, z) row of the 3×3
+    /// around `p`, the contiguous run of cells its chord spans in x; rows the ball misses
+    /// are left out. None for a ball that misses the fluid's bounding box (also for NaN). A
+    /// point outside the grid gets whole rows (its clamped cells may hold particles beyond
+    /// the cells' own boxes).
+    ///
+    /// The nine rows' spans are computed together in lanes (the same IEEE operations per
+    /// row as one scalar row, so the same cells), a row outside the grid or missed by the
+    /// ball becoming the empty span `1..=0`; then the table lookups, without branches.
     #[inline]
-    fn for_each_range(&self, p: Vec3, r: f32, mut f: impl FnMut(usize, usize)) {
+    fn ranges(&self, p: Vec3, r: f32) -> Ranges {
+        let mut out = Ranges {
+            a: [0; ROWS],
+            b: [0; ROWS],
+            len: 0,
+        };
         let (lo, hi) = self.bounds;
         let near = p.cmpge(lo - r).all() && p.cmple(hi + r).all();
         if self.is_empty() || !near {
-            return;
+            return out;
         }
         let s = &self.spec;
         let h = s.cell;
@@ -326,62 +408,98 @@ impl FluidGrid {
         let size = Vec3::new(nx as f32, ny as f32, nz as f32) * h;
         let inside = q.cmpge(Vec3::ZERO).all() && q.cmplt(size).all();
         let r2 = r * r;
-        // Squared distance from v to the slab of cell c along an axis of cell side hc
-        // (plain comparisons: the inputs are finite here).
-        let gap2 = |v: f32, c: u32, hc: f32| {
-            let lo = c as f32 * hc;
-            let g = if v < lo {
-                lo - v
-            } else if v > lo + hc {
-                v - (lo + hc)
-            } else {
-                0.0
+        // Squared distance from v to the slab of cell c (of side hc) along an axis: at most
+        // one of the two gaps is positive, the other clamps to +0 (the inputs are finite
+        // here); +∞ for a cell outside the grid, which culls its rows.
+        let gap2 = |v: f32, c: u32, d: u32, n: u32, hc: f32| {
+            let Some(c) = (c + d).checked_sub(1).filter(|&c| c < n) else {
+                return f32::INFINITY;
             };
+            let lo = c as f32 * hc;
+            let g = (lo - v).max(0.0) + (v - (lo + hc)).max(0.0);
             g * g
         };
-        let (y0, y1) = (cy.saturating_sub(1), (cy + 1).min(ny - 1));
-        let (z0, z1) = (cz.saturating_sub(1), (cz + 1).min(nz - 1));
-        let mut gy = [0.0f32; 3];
-        for (k, y) in (y0..=y1).enumerate() {
-            gy[k] = gap2(q.y, y, h.y);
-        }
+        // (Written out: `array::map` is not always inlined.)
+        let gy = [
+            gap2(q.y, cy, 0, ny, h.y),
+            gap2(q.y, cy, 1, ny, h.y),
+            gap2(q.y, cy, 2, ny, h.y),
+        ];
+        let gz = [
+            gap2(q.z, cz, 0, nz, h.z),
+            gap2(q.z, cz, 1, nz, h.z),
+            gap2(q.z, cz, 2, nz, h.z),
+        ];
         let inv_hx = 1.0 / h.x;
         let top = nx as i32 - 1;
-        // Truncation toward zero, then the clamp: the floor for everything the clamp keeps.
-        let xcell = |v: f32| ((v * inv_hx) as i32).clamp(0, top) as usize;
-        let mx = if inside {
-            0
+        // Rows z-major: row k is (y = cy + k % 3 − 1, z = cz + k / 3 − 1); lanes 9..12 pad.
+        let inf = f32::INFINITY;
+        let d2 = [
+            fvec::from([gy[0] + gz[0], gy[1] + gz[0], gy[2] + gz[0], gy[0] + gz[1]]),
+            fvec::from([gy[1] + gz[1], gy[2] + gz[1], gy[0] + gz[2], gy[1] + gz[2]]),
+            fvec::from([gy[2] + gz[2], inf, inf, inf]),
+        ];
+        let (x0, x1): ([i32; 12], [i32; 12]) = if inside {
+            let (r2v, cull) = (fvec::splat(r2), fvec::splat(r2 * (1.0 + SLACK)));
+            let (qx, inv, topf) = (
+                fvec::splat(q.x),
+                fvec::splat(inv_hx),
+                fvec::splat(top as f32),
+            );
+            let (x0, x1) = (&mut [0i32; 12], &mut [0i32; 12]);
+            for (k, &d2) in d2.iter().enumerate() {
+                let hx = (r2v - d2).fast_max(fvec::ZERO).sqrt() * fvec::splat(1.0 + SLACK)
+                    + fvec::splat(r * SLACK);
+                // Clamping before the truncation gives the truncate-then-clamp of a scalar
+                // row: the floor for everything the clamp keeps.
+                let cell = |v: fvec| {
+                    (v * inv)
+                        .fast_max(fvec::ZERO)
+                        .fast_min(topf)
+                        .fast_trunc_int()
+                };
+                let keep: ivec = bytemuck::cast(d2.cmp_lt(cull));
+                let lo = keep.blend(cell(qx - hx), ivec::splat(1));
+                let hi = keep.blend(cell(qx + hx), ivec::ZERO);
+                x0[4 * k..4 * k + 4].copy_from_slice(&lo.to_array());
+                x1[4 * k..4 * k + 4].copy_from_slice(&hi.to_array());
+            }
+            (*x0, *x1)
         } else {
-            ((r * inv_hx) as u32 + 1).max(1)
-        };
-        let (wx0, wx1) = (
-            cx.saturating_sub(mx) as usize,
-            (cx + mx).min(nx - 1) as usize,
-        );
-        let (nxu, nyu) = (nx as usize, ny as usize);
-        for z in z0..=z1 {
-            let gz = gap2(q.z, z, h.z);
-            for (k, y) in (y0..=y1).enumerate() {
-                let (x0, x1) = if inside {
-                    let d2 = gy[k] + gz;
-                    if d2 >= r2 * (1.0 + SLACK) {
-                        continue;
-                    }
-                    let hx = (r2 - d2).max(0.0).sqrt() * (1.0 + SLACK) + r * SLACK;
-                    (xcell(q.x - hx), xcell(q.x + hx))
-                } else {
-                    (wx0, wx1)
-                };
-                let row = nxu * (y as usize + nyu * z as usize);
-                let (Some(&a), Some(&b)) = (self.start.get(row + x0), self.start.get(row + x1 + 1))
-                else {
-                    continue;
-                };
-                if a < b {
-                    f(a as usize, b as usize);
+            let mx = ((r * inv_hx) as u32 + 1).max(1);
+            let (w0, w1) = (cx.saturating_sub(mx) as i32, (cx + mx).min(nx - 1) as i32);
+            let mut x0 = [w0; 12];
+            let mut x1 = [w1; 12];
+            for (k, d2) in d2.iter().flat_map(|v| v.to_array()).enumerate() {
+                if d2 == inf {
+                    (x0[k], x1[k]) = (1, 0);
                 }
             }
+            (x0, x1)
+        };
+        let (nxu, nyu) = (nx as usize, ny as usize);
+        // A row outside the grid has the empty span, read anywhere in the table.
+        let last = self.start.len() - 2;
+        let (cy, cz) = (cy as usize, cz as usize);
+        let ys = [cy.saturating_sub(1), cy, cy + 1];
+        let zs = [nyu * cz.saturating_sub(1), nyu * cz, nyu * (cz + 1)];
+        for (k, (z, y)) in zs
+            .iter()
+            .flat_map(|&z| ys.iter().map(move |&y| (z, y)))
+            .enumerate()
+        {
+            let row = (nxu * (y + z)).min(last);
+            let (Some(&a), Some(&b)) = (
+                self.start.get(row + x0[k] as usize),
+                self.start.get(row + x1[k] as usize + 1),
+            ) else {
+                continue;
+            };
+            out.a[out.len] = a;
+            out.b[out.len] = b;
+            out.len += (a < b) as usize;
         }
+        out
     }
 
     /// Number of fluid particles with `|x_f − p| < r`.
@@ -390,7 +508,9 @@ impl FluidGrid {
         let r2 = r * r;
         let [xs, ys, zs] = &self.pos;
         let mut n = 0u32;
-        self.for_each_range(p, r, |a, b| {
+        let rg = self.ranges(p, r);
+        for (&a, &b) in rg.a[..rg.len].iter().zip(&rg.b[..rg.len]) {
+            let (a, b) = (a as usize, b as usize);
             // An integer sum: any order gives the same count, so let it vectorise.
             n += xs[a..b]
                 .iter()
@@ -401,7 +521,7 @@ impl FluidGrid {
                     (dx * dx + dy * dy + dz * dz < r2) as u32
                 })
                 .sum::<u32>();
-        });
+        }
         n
     }
 
@@ -413,7 +533,10 @@ impl FluidGrid {
         let [xs, ys, zs] = &self.pos;
         let [us, vs, ws] = &self.vel;
         let mut acc = Lanes::new(p, r * r);
-        self.for_each_range(p, r, |a, b| acc.add_range([xs, ys, zs], [us, vs, ws], a, b));
+        let rg = self.ranges(p, r);
+        for (&a, &b) in rg.a[..rg.len].iter().zip(&rg.b[..rg.len]) {
+            acc.add_range([xs, ys, zs], [us, vs, ws], a as usize, b as usize);
+        }
         acc.total()
     }
 
@@ -426,6 +549,16 @@ impl FluidGrid {
     }
 }
 
+/// Rows of a query's stencil: the 3×3 (y, z) rows around its cell.
+const ROWS: usize = 9;
+
+/// The candidate ranges of one query, `a[k]..b[k]` for `k < len`, in row order (z, then y).
+struct Ranges {
+    a: [u32; ROWS],
+    b: [u32; ROWS],
+    len: usize,
+}
+
 /// Relative slack of the conservative parts of the search (cell side, row pruning, chord
 /// width), far above the rounding of the coordinates that feed them.
 const SLACK: f32 = 1e-4;
@@ -436,10 +569,10 @@ fn lane_index() -> fvec {
     fvec::from([0.0, 1.0, 2.0, 3.0])
 }
 
-/// The lane accumulators of [`FluidGrid::sample`] ([`LANES`] lanes of `f32`; counts are
-/// exact in `f32` below 2²⁴).
+/// The lane accumulators of [`FluidGrid::sample`] ([`LANES`] lanes of `f32`, the count
+/// in `i32` lanes).
 struct Lanes {
-    n: fvec,
+    n: ivec,
     w: fvec,
     wv: [fvec; 3],
     p: [fvec; 3],
@@ -450,7 +583,7 @@ struct Lanes {
 impl Lanes {
     fn new(p: Vec3, r2: f32) -> Self {
         Self {
-            n: fvec::ZERO,
+            n: ivec::ZERO,
             w: fvec::ZERO,
             wv: [fvec::ZERO; 3],
             p: [fvec::splat(p.x), fvec::splat(p.y), fvec::splat(p.z)],
@@ -481,9 +614,10 @@ impl Lanes {
             within &= lane_index().cmp_lt(fvec::splat(valid));
         }
         let t = (self.r2 - d2) * self.inv_r2;
-        // Masks are all-ones or all-zeros bit patterns: `&` selects without a blend.
+        // Masks are all-ones or all-zeros bit patterns: `&` selects without a blend, and
+        // as integers they are −1 where a lane counts.
         let w = (t * t * t) & within;
-        self.n += fvec::ONE & within;
+        self.n -= bytemuck::cast::<fvec, ivec>(within);
         self.w += w;
         for a in 0..3 {
             self.wv[a] += w * fvec::from(*v[a]);
@@ -491,38 +625,40 @@ impl Lanes {
     }
 
     /// Candidates `a..b` of the padded arrays (at least `b + LANES − 1` long), in blocks of
-    /// `LANES` from `a`.
+    /// `LANES` from `a`: the whole blocks, then the last one, masked, running into the
+    /// next cells or the padding.
     #[inline]
     fn add_range(&mut self, x: [&[f32]; 3], v: [&[f32]; 3], a: usize, b: usize) {
-        // Whole blocks, the last running into the padding: slice once, then iterate exact
-        // chunks (no per-block bounds checks).
         let end = a + (b - a).div_ceil(LANES) * LANES;
-        if x.iter().chain(&v).any(|s| s.len() < end) {
+        let (Some(x0), Some(x1), Some(x2), Some(v0), Some(v1), Some(v2)) = (
+            x[0].get(a..end),
+            x[1].get(a..end),
+            x[2].get(a..end),
+            v[0].get(a..end),
+            v[1].get(a..end),
+            v[2].get(a..end),
+        ) else {
             return; // unreachable: the arrays carry LANES of padding
-        }
-        let (x0, x1, x2) = (
-            x[0][a..end].chunks_exact(LANES),
-            x[1][a..end].chunks_exact(LANES),
-            x[2][a..end].chunks_exact(LANES),
-        );
-        let (v0, v1, v2) = (
-            v[0][a..end].chunks_exact(LANES),
-            v[1][a..end].chunks_exact(LANES),
-            v[2][a..end].chunks_exact(LANES),
-        );
+        };
         let full = (b - a) / LANES;
-        let rest = ((b - a) % LANES) as f32;
-        let arr = |c: &[f32]| -> [f32; LANES] { c.try_into().unwrap_or([0.0; LANES]) };
-        let blocks = x0.zip(x1).zip(x2).zip(v0).zip(v1).zip(v2);
-        for (k, (((((c0, c1), c2), d0), d1), d2)) in blocks.enumerate() {
-            let (x, v) = (
-                [&arr(c0), &arr(c1), &arr(c2)],
-                [&arr(d0), &arr(d1), &arr(d2)],
-            );
-            if k < full {
-                self.block::<false>(x, v, 0.0);
-            } else {
-                self.block::<true>(x, v, rest);
+        let rest = (b - a) % LANES;
+        #[inline(always)]
+        fn blocks(s: &[f32]) -> impl Iterator<Item = [f32; LANES]> + '_ {
+            s.chunks_exact(LANES)
+                .map(|c| c.try_into().unwrap_or([0.0; LANES]))
+        }
+        let mut it = blocks(x0)
+            .zip(blocks(x1))
+            .zip(blocks(x2))
+            .zip(blocks(v0))
+            .zip(blocks(v1))
+            .zip(blocks(v2));
+        for (((((c0, c1), c2), d0), d1), d2) in it.by_ref().take(full) {
+            self.block::<false>([&c0, &c1, &c2], [&d0, &d1, &d2], 0.0);
+        }
+        if rest > 0 {
+            if let Some((((((c0, c1), c2), d0), d1), d2)) = it.next() {
+                self.block::<true>([&c0, &c1, &c2], [&d0, &d1, &d2], rest as f32);
             }
         }
     }
@@ -536,13 +672,13 @@ impl Lanes {
             self.wv[1].to_array(),
             self.wv[2].to_array(),
         ];
-        let (mut tn, mut tw, mut twv) = (0.0f32, 0.0f32, Vec3::ZERO);
+        let (mut tn, mut tw, mut twv) = (0u32, 0.0f32, Vec3::ZERO);
         for k in 0..LANES {
-            tn += n[k];
+            tn += n[k] as u32;
             tw += w[k];
             twv += Vec3::new(wv[0][k], wv[1][k], wv[2][k]);
         }
-        (tn as u32, twv, tw)
+        (tn, twv, tw)
     }
 }
 
@@ -657,6 +793,38 @@ mod tests {
         let mut expect: Vec<u32> = (0..keys.len() as u32).collect();
         expect.sort_by_key(|&i| keys[i as usize]);
         assert_eq!(a.1, expect);
+    }
+
+    #[test]
+    fn keyed_sort_matches_the_sort_of_the_keys() {
+        let keys: Vec<u32> = (0..70_000).map(|i| (rnd(i, 8) * 501.0) as u32).collect();
+        let (mut s0, mut o0) = (Vec::new(), Vec::new());
+        counting_sort(&keys, 501, &mut s0, &mut o0, &mut SortScratch::default());
+        let o0: Vec<u32> = o0.iter().map(|a| a.load(Relaxed)).collect();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (k, s, o) = pool.install(|| {
+                let (mut k, mut s, mut o) = (Vec::new(), Vec::new(), Vec::new());
+                let (mut scratch, mut rank) = (SortScratch::default(), Vec::new());
+                counting_sort_by(
+                    keys.len(),
+                    |i| keys[i],
+                    501,
+                    &mut k,
+                    &mut s,
+                    &mut o,
+                    Some(&mut rank),
+                    &mut scratch,
+                );
+                let o: Vec<u32> = o.iter().map(|a| a.load(Relaxed)).collect();
+                assert!((0..o.len()).all(|i| o[rank[i] as usize] == i as u32));
+                (k, s, o)
+            });
+            assert_eq!((&k, &s, &o), (&keys, &s0, &o0), "{threads} threads");
+        }
     }
 
     #[test]

@@ -232,7 +232,7 @@ pub struct StepStats {
 }
 
 /// The diffuse system of one scene: pool, fluid hash and the step counter.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct DiffuseSystem {
     config: DiffuseConfig,
     geometry: SceneGeometry,
@@ -244,6 +244,27 @@ pub struct DiffuseSystem {
     samples: Vec<f32>,
     scratch: classify::ClassifyScratch,
     step: u32,
+}
+
+impl Clone for DiffuseSystem {
+    /// A copy that keeps the buffers' room for a full pool, as the original has after its
+    /// steps (a derived clone would reallocate them in the copy's next step).
+    fn clone(&self) -> Self {
+        let mut samples = Vec::with_capacity(4 * self.pool.capacity());
+        samples.extend_from_slice(&self.samples);
+        Self {
+            config: self.config,
+            geometry: self.geometry,
+            tau: self.tau,
+            classify: self.classify,
+            advect: self.advect,
+            pool: self.pool.clone(),
+            grid: self.grid.clone(),
+            samples,
+            scratch: self.scratch.clone_with_room(self.pool.capacity()),
+            step: self.step,
+        }
+    }
 }
 
 fn ms(t: Instant) -> f64 {

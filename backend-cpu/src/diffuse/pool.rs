@@ -11,10 +11,23 @@ use spindrift_core::particles::DiffuseParticle;
 use spindrift_core::CoreError;
 
 /// A fixed-capacity pool of diffuse particles.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct DiffusePool {
     particles: Vec<DiffuseParticle>,
     capacity: usize,
+}
+
+impl Clone for DiffusePool {
+    /// A copy with the whole capacity allocated too (a derived clone would allocate only
+    /// the living particles, and the next seeds would reallocate).
+    fn clone(&self) -> Self {
+        let mut particles = Vec::with_capacity(self.capacity);
+        particles.extend_from_slice(&self.particles);
+        Self {
+            particles,
+            capacity: self.capacity,
+        }
+    }
 }
 
 impl DiffusePool {
@@ -82,5 +95,24 @@ impl DiffusePool {
     /// Empties the pool (the capacity stays allocated).
     pub fn clear(&mut self) {
         self.particles.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+    use spindrift_core::diffuse::Class;
+
+    #[test]
+    fn a_clone_keeps_the_whole_capacity() {
+        let mut pool = DiffusePool::with_capacity(64).unwrap();
+        let p = DiffuseParticle::new(Vec3::ZERO, Vec3::ZERO, 1.0, Class::Foam);
+        pool.append(&[p; 10]);
+        let mut copy = pool.clone();
+        let before = copy.as_slice().as_ptr();
+        assert_eq!(copy.append(&[p; 54]), (54, 0));
+        assert_eq!(copy.as_slice().as_ptr(), before, "the copy reallocated");
+        assert_eq!((copy.len(), copy.room(), pool.len()), (64, 0, 10));
     }
 }
