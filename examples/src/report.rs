@@ -723,12 +723,22 @@ where
     Ok(rows)
 }
 
-/// Marks the whole-step rows no other whole-step row beats in both time and error.
+/// Marks the Pareto front: the rows that solve the scene's own problem (one layer at the
+/// scene's resolution) with a schedule of the sweep (solver, iteration cap, tolerance) and
+/// that no other such row beats in both time and error. Left out: more layers or another
+/// resolution (another problem), and more alternations per frame (`outer`: measured
+/// against their own reference, which drifts to the near-blank labelling — a different
+/// answer, not a cheaper way to the same one).
 fn mark_pareto(rows: &mut [Row]) {
     let pts: Vec<(usize, f64, f64)> = rows
         .iter()
         .enumerate()
-        .filter(|(_, r)| r.stage == "analysis" && r.rel_l2.is_finite() && r.group != "resolution")
+        .filter(|(_, r)| {
+            r.stage == "analysis"
+                && matches!(r.group, "solver" | "cap" | "tolerance")
+                && !r.setting.contains("#D=")
+                && r.rel_l2.is_finite()
+        })
         .map(|(i, r)| (i, r.ms, r.rel_l2))
         .collect();
     for &(i, t, e) in &pts {
@@ -828,6 +838,7 @@ fn plot(rows: &[Row]) -> Result<String> {
         let groups = [
             "solver",
             "cap",
+            "outer",
             "tolerance",
             "resolution",
             "layers",
