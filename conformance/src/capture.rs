@@ -21,8 +21,8 @@
 //!   must be equal.
 
 use crate::cases::Rng;
-use crate::compare::{compare, Stats, Want};
-use crate::suite::{Outcome, SuiteError, SuiteResult};
+use crate::compare::{compare, Want};
+use crate::suite::{CaseAcc, SuiteError, SuiteResult};
 use crate::{tolerance, U32};
 use spindrift_core::capture::{sphere_depth, Capture, CaptureParams};
 use spindrift_core::image::is_fluid;
@@ -539,53 +539,18 @@ impl Bits {
     }
 }
 
-struct Slot {
-    stats: Stats,
-    worst: String,
-}
-
-impl Slot {
-    fn new() -> Self {
-        Self {
-            stats: Stats::default(),
-            worst: String::new(),
-        }
-    }
-    fn add(&mut self, s: Stats, case: &str) {
-        let failing = s.failures + s.sentinel_mismatches > 0;
-        if s.worst.is_some() && (self.worst.is_empty() || failing || s.max_abs > self.stats.max_abs)
-        {
-            self.worst = case.to_string();
-        }
-        self.stats.merge(&s);
-    }
-    fn outcome(
-        self,
-        stage: &'static str,
-        backend: &str,
-        against: &'static str,
-        note: String,
-    ) -> Outcome {
-        Outcome {
-            stage,
-            backend: backend.to_string(),
-            against,
-            stats: self.stats,
-            worst_case: self.worst,
-            tol: tolerance(stage),
-            note,
-        }
-    }
-}
-
 /// `capture`: depth (`capture_depth`) and velocity (`capture_velocity`) of every layer of
 /// every case of [`capture_cases`] (the flags of layer i from the CPU's peeling chain),
 /// against the float64 brute force and, when given, the CPU backend.
 pub fn capture<B: Capture>(b: &B, cpu: Option<&CpuBackend>) -> SuiteResult {
     const STAGE: &str = "capture";
     let (td, tv) = (tolerance("capture_depth"), tolerance("capture_velocity"));
-    let (mut dref, mut vref, mut dcpu, mut vcpu) =
-        (Slot::new(), Slot::new(), Slot::new(), Slot::new());
+    let (mut dref, mut vref, mut dcpu, mut vcpu) = (
+        CaseAcc::default(),
+        CaseAcc::default(),
+        CaseAcc::default(),
+        CaseAcc::default(),
+    );
     let (mut dbits, mut vbits) = (Bits::default(), Bits::default());
     let oracle = crate::cpu();
     for c in capture_cases() {
@@ -676,7 +641,7 @@ pub fn reference_peel(c: &CaptureCase, depth: &[f32], i: usize) -> (bool, bool) 
 pub fn peel<B: Capture>(b: &B, cpu: Option<&CpuBackend>) -> SuiteResult {
     const STAGE: &str = "peel";
     let tol = tolerance(STAGE);
-    let (mut sref, mut scpu) = (Slot::new(), Slot::new());
+    let (mut sref, mut scpu) = (CaseAcc::default(), CaseAcc::default());
     let (mut decisions, mut peeled, mut ambiguous, mut differ) = (0usize, 0usize, 0usize, 0usize);
     let mut cpu_differ = 0usize;
     for c in capture_cases() {

@@ -24,8 +24,8 @@
 //! * `seed_pool`: the pool after a seeding step against the CPU's, word for word.
 
 use crate::cases::Rng;
-use crate::compare::{compare, Stats, Want};
-use crate::suite::{Outcome, SuiteError, SuiteResult};
+use crate::compare::{compare, Want};
+use crate::suite::{CaseAcc, SuiteError, SuiteResult};
 use crate::{tolerance, U32};
 use glam::Vec3;
 use spindrift_core::diffuse::{Class, ClassThresholds};
@@ -376,40 +376,6 @@ fn brute(c: &ParticleCase, p: &DiffuseParticle) -> Brute {
     }
 }
 
-#[derive(Default)]
-struct Acc {
-    stats: Stats,
-    worst: String,
-}
-
-impl Acc {
-    fn add(&mut self, s: Stats, case: &str) {
-        let failing = s.failures + s.sentinel_mismatches > 0;
-        if s.worst.is_some() && (self.worst.is_empty() || failing || s.max_abs > self.stats.max_abs)
-        {
-            self.worst = case.to_string();
-        }
-        self.stats.merge(&s);
-    }
-    fn outcome(
-        self,
-        stage: &'static str,
-        backend: &str,
-        against: &'static str,
-        note: String,
-    ) -> Outcome {
-        Outcome {
-            stage,
-            backend: backend.to_string(),
-            against,
-            stats: self.stats,
-            worst_case: self.worst,
-            tol: tolerance(stage),
-            note,
-        }
-    }
-}
-
 fn exact(v: f32) -> Want {
     Want::Value {
         v: v as f64,
@@ -426,10 +392,10 @@ pub fn classification<B: PoolAccess>(
     let name = b.name().to_string();
     let (tc, tv) = (tolerance("classify_count"), tolerance("classify_velocity"));
     let (mut cr, mut vr, mut cc, mut vc) = (
-        Acc::default(),
-        Acc::default(),
-        Acc::default(),
-        Acc::default(),
+        CaseAcc::default(),
+        CaseAcc::default(),
+        CaseAcc::default(),
+        CaseAcc::default(),
     );
     let (mut particles, mut differ, mut in_band, mut near) = (0usize, 0usize, 0usize, 0usize);
     let (mut same_bits, mut with_v) = (0usize, 0usize);
@@ -645,7 +611,7 @@ pub fn advection<B: PoolAccess>(b: &B, cpu: Option<&spindrift_cpu::CpuBackend>) 
     let name = b.name().to_string();
     let ta = tolerance("advect");
     let host_cpu = spindrift_cpu::CpuBackend::new();
-    let (mut ar, mut ac) = (Acc::default(), Acc::default());
+    let (mut ar, mut ac) = (CaseAcc::default(), CaseAcc::default());
     let (mut n, mut walls, mut identical, mut killed_total) = (0usize, 0usize, 0usize, 0u32);
     for c in particle_cases() {
         // Classes and samples from the CPU, so that every backend advects the same input.
@@ -748,7 +714,7 @@ pub fn advection<B: PoolAccess>(b: &B, cpu: Option<&spindrift_cpu::CpuBackend>) 
 pub fn compaction<B: PoolAccess>(b: &B) -> SuiteResult {
     let name = b.name().to_string();
     let t = tolerance("compact");
-    let mut acc = Acc::default();
+    let mut acc = CaseAcc::default();
     let lifetimes = [
         1.0,
         0.0,
@@ -821,7 +787,7 @@ pub fn compaction<B: PoolAccess>(b: &B) -> SuiteResult {
 pub fn seeding_pool<B: PoolAccess>(b: &B, cpu: &spindrift_cpu::CpuBackend) -> SuiteResult {
     let name = b.name().to_string();
     let t = tolerance("seed_pool");
-    let mut acc = Acc::default();
+    let mut acc = CaseAcc::default();
     let mut total = 0usize;
     let mut reports = String::new();
     for c in crate::seeding::seed_cases() {

@@ -93,6 +93,44 @@ fn short(name: &str) -> String {
     name.split_whitespace().next().unwrap_or(name).to_string()
 }
 
+/// One stage's statistics over its cases, with the name of the case that holds the worst
+/// error (a failing case first): the accumulator of the capture and particle suites.
+#[derive(Default)]
+pub(crate) struct CaseAcc {
+    stats: Stats,
+    worst: String,
+}
+
+impl CaseAcc {
+    /// Adds one case's statistics.
+    pub(crate) fn add(&mut self, s: Stats, case: &str) {
+        let failing = s.failures + s.sentinel_mismatches > 0;
+        if s.worst.is_some() && (self.worst.is_empty() || failing || s.max_abs > self.stats.max_abs)
+        {
+            self.worst = case.to_string();
+        }
+        self.stats.merge(&s);
+    }
+    /// The stage's outcome with its tolerance.
+    pub(crate) fn outcome(
+        self,
+        stage: &'static str,
+        backend: &str,
+        against: &'static str,
+        note: String,
+    ) -> Outcome {
+        Outcome {
+            stage,
+            backend: backend.to_string(),
+            against,
+            stats: self.stats,
+            worst_case: self.worst,
+            tol: tolerance(stage),
+            note,
+        }
+    }
+}
+
 /// Accumulates the statistics of several cases into outcomes per oracle.
 struct Acc {
     stage: &'static str,
