@@ -2,24 +2,9 @@
 //! reduced sizes (issue 6): the outputs exist, are well formed and say what they must;
 //! bad arguments fail with one line and write nothing.
 
-use std::process::{Command, Output};
+mod common;
 
-fn spindrift(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spindrift"))
-        .args(args)
-        .output()
-        .expect("spawn spindrift")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = spindrift(args);
-    assert!(
-        o.status.success(),
-        "spindrift {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+use common::{ok, spindrift};
 
 fn fails(args: &[&str]) -> String {
     let o = spindrift(args);

@@ -3,34 +3,10 @@
 
 mod common;
 
-use common::assert_diffuse_close;
+use common::{assert_diffuse_close, ok, spindrift, stats};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn spindrift(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spindrift"))
-        .args(args)
-        .output()
-        .expect("spawn spindrift")
-}
-
-fn ok(args: &[&str]) {
-    let o = spindrift(args);
-    assert!(
-        o.status.success(),
-        "spindrift {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-fn stats(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("stats.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
+use std::process::Output;
 
 const CLASSES: [&str; 3] = ["spray", "foam", "bubble"];
 

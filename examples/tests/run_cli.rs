@@ -2,34 +2,8 @@
 
 mod common;
 
-use common::assert_diffuse_close;
+use common::{assert_diffuse_close, ok, spindrift, stats};
 use std::path::Path;
-use std::process::Command;
-
-fn spindrift(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_spindrift"))
-        .args(args)
-        .output()
-        .expect("run spindrift")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = spindrift(args);
-    assert!(
-        o.status.success(),
-        "spindrift {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stats(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("stats.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 /// (vertex count, payload bytes) of a binary PLY, checking its header.
 fn ply(path: &Path) -> (usize, usize) {

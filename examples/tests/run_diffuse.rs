@@ -1,27 +1,9 @@
 //! Diffuse materials inside `spindrift run` (issue 4, "Must hold"), at reduced sizes.
 
+mod common;
+
+use common::{ok as run, stats};
 use std::path::Path;
-use std::process::Command;
-
-fn run(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_spindrift"))
-        .args(args)
-        .output()
-        .expect("spawn spindrift");
-    assert!(
-        o.status.success(),
-        "spindrift {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-fn stats(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("stats.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
 
 fn diffuse_total(line: &serde_json::Value) -> u64 {
     ["spray", "foam", "bubble"]

@@ -1,6 +1,36 @@
 //! Helpers shared by the CLI test files (`mod common;` in each).
+#![allow(dead_code)] // each test file uses a part
 
 use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs the `spindrift` binary of this build.
+pub fn spindrift(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spindrift"))
+        .args(args)
+        .output()
+        .expect("spawn spindrift")
+}
+
+/// Runs `spindrift` and asserts success; returns its stdout.
+pub fn ok(args: &[&str]) -> String {
+    let o = spindrift(args);
+    assert!(
+        o.status.success(),
+        "spindrift {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// The lines of `DIR/stats.jsonl`.
+pub fn stats(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
 
 /// The (position, class) of every vertex of a `diffuse_NNNN.ply` (binary, x y z vx vy vz
 /// as floats, then the class as a uchar and the lifetime as a float: 29 bytes).
