@@ -143,7 +143,7 @@ pub fn trace(view: &View, dom: &Domain, solids: &[Solid], look: &Look, d: Vec3) 
                     Vec3::new(0.55, 0.53, 0.50)
                 }
             } else {
-                Vec3::new(0.42, 0.42, 0.43)
+                Vec3::new(0.2, 0.21, 0.23)
             };
             best = t;
             // Fade the ground into the sky with distance (no hard horizon).
@@ -180,7 +180,7 @@ pub fn trace(view: &View, dom: &Domain, solids: &[Solid], look: &Look, d: Vec3) 
                     look.wall_alpha
                 }
                 .min(1.0);
-                color = color.lerp(Vec3::new(0.75, 0.85, 0.9), a);
+                color = color.lerp(Vec3::new(0.55, 0.65, 0.72), a);
             }
         }
     }

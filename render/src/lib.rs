@@ -16,6 +16,7 @@
 
 pub mod background;
 pub mod camera;
+pub mod config;
 mod folder;
 pub mod mesh;
 pub mod movie;
@@ -32,6 +33,7 @@ pub mod splat;
 pub mod whitewater;
 
 pub use camera::{Camera, View};
+pub use config::RenderSection;
 pub use renderer::{PassTimings, Renderer};
 pub use scene::{Class, DiffusePoint, Domain, Frame, Look, Solid, SolidTrack};
 

@@ -15,7 +15,7 @@ use std::io::Write;
 use std::path::Path;
 
 /// Reconstruction settings (defaults: splashsurf's recommended smoothing length 2·r, cube
-/// edge 0.75·r, iso 0.6).
+/// edge 1.5·r ≈ 0.6·d_p — at 0.75·r a 250k-particle frame took 4–8 s and 65 MB —, iso 0.6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MeshParams {
     /// Kernel smoothing length, in splashsurf particle radii (compact support = 2×).
@@ -30,7 +30,7 @@ impl Default for MeshParams {
     fn default() -> Self {
         Self {
             smoothing_length: 2.0,
-            cube_size: 0.75,
+            cube_size: 1.5,
             iso: 0.6,
         }
     }

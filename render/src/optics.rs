@@ -46,7 +46,15 @@ pub fn sky(d: Vec3) -> Vec3 {
         Vec3::new(0.55, 0.55, 0.56).lerp(Vec3::new(0.3, 0.3, 0.32), (-up).min(1.0))
     };
     let s = d.dot(sun_direction()).max(0.0);
-    base + Vec3::new(1.0, 0.95, 0.85) * (0.35 * s.powf(64.0) + 12.0 * s.powf(2048.0))
+    let mut s64 = s;
+    for _ in 0..6 {
+        s64 *= s64; // s⁶⁴ by squaring (powf per pixel costs more than the rest of the sky)
+    }
+    let mut s2048 = s64;
+    for _ in 0..5 {
+        s2048 *= s2048;
+    }
+    base + Vec3::new(1.0, 0.95, 0.85) * (0.35 * s64 + 12.0 * s2048)
 }
 
 /// Blinn–Phong specular term of the sun for view direction `v` (from the eye, unit) and
@@ -54,6 +62,46 @@ pub fn sky(d: Vec3) -> Vec3 {
 pub fn sun_specular(v: Vec3, n: Vec3, shininess: f32) -> f32 {
     let h = (sun_direction() - v).normalize_or_zero();
     n.dot(h).max(0.0).powf(shininess)
+}
+
+/// [`to_srgb8`] by table: 4096 steps over the shoulder's output [0, 1] (within one 8-bit
+/// level of the exact curve).
+pub struct SrgbTable([u8; 4097]);
+
+impl Default for SrgbTable {
+    fn default() -> Self {
+        let mut t = [0u8; 4097];
+        for (i, v) in t.iter_mut().enumerate() {
+            *v = encode(i as f32 / 4096.0);
+        }
+        SrgbTable(t)
+    }
+}
+
+impl SrgbTable {
+    /// The 8-bit sRGB value of linear `x`.
+    #[inline]
+    pub fn get(&self, x: f32) -> u8 {
+        self.0[((shoulder(x) * 4096.0 + 0.5) as usize).min(4096)]
+    }
+}
+
+fn shoulder(x: f32) -> f32 {
+    let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
+    if x > 0.8 {
+        (0.8 + 0.2 * (1.0 - (-(x - 0.8) / 0.2).exp())).min(1.0)
+    } else {
+        x
+    }
+}
+
+fn encode(x: f32) -> u8 {
+    let s = if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0 + 0.5).clamp(0.0, 255.0) as u8
 }
 
 /// Linear radiance to an 8-bit sRGB channel after a soft (Reinhard-like) shoulder above
@@ -108,6 +156,11 @@ mod tests {
             prev = v;
         }
         assert_eq!(to_srgb8(f32::NAN), 0);
+        let t = SrgbTable::default();
+        for i in 0..3000 {
+            let x = i as f32 / 1000.0;
+            assert!((t.get(x) as i32 - to_srgb8(x) as i32).abs() <= 1, "{x}");
+        }
         assert_eq!(to_srgb8(-1.0), 0);
     }
 }

@@ -7,13 +7,14 @@
 //! sprites, depth-tested) → `composite` (whitewater over the liquid, sRGB).
 
 use crate::camera::{Camera, View};
-use crate::optics::to_srgb8;
+use crate::optics::SrgbTable;
 use crate::raster::{project_all, Bins};
 use crate::scene::{Domain, Frame, Look};
 use crate::smooth::{blur_thickness, narrow_range, NarrowRange};
 use crate::{background, shade, splat, whitewater, RenderError};
 use glam::Vec3;
 use image::RgbImage;
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Milliseconds per pass of one frame.
@@ -68,6 +69,7 @@ pub struct Renderer {
     pub buffers: Buffers,
     /// Pass timings of the last frame.
     pub timings: PassTimings,
+    srgb: SrgbTable,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -95,6 +97,7 @@ impl Renderer {
             look,
             buffers,
             timings: PassTimings::default(),
+            srgb: SrgbTable::default(),
         })
     }
 
@@ -181,10 +184,17 @@ impl Renderer {
         let t = Instant::now();
         let mut out = b.color.clone();
         whitewater::composite(&mut out, &b.diffuse);
-        let mut img = RgbImage::new(view.camera.width, view.camera.height);
-        for (px, c) in img.pixels_mut().zip(&out) {
-            px.0 = [to_srgb8(c.x), to_srgb8(c.y), to_srgb8(c.z)];
-        }
+        let mut raw = vec![0u8; 3 * out.len()];
+        let lut = &self.srgb;
+        raw.par_chunks_mut(3 * 4096)
+            .zip(out.par_chunks(4096))
+            .for_each(|(px, c)| {
+                for (p, c) in px.chunks_exact_mut(3).zip(c) {
+                    p.copy_from_slice(&[lut.get(c.x), lut.get(c.y), lut.get(c.z)]);
+                }
+            });
+        let img = RgbImage::from_raw(view.camera.width, view.camera.height, raw)
+            .ok_or_else(|| RenderError::Camera("image size overflows".into()))?;
         self.timings.composite = ms(t);
         Ok(img)
     }
