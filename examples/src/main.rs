@@ -13,6 +13,7 @@ mod filter;
 mod io;
 mod ply;
 mod preview;
+mod render;
 mod report;
 mod run;
 mod scene;
@@ -45,6 +46,8 @@ enum Cmd {
     Report(report::ReportArgs),
     /// List the presets, or print one as TOML.
     Presets(scene::PresetsArgs),
+    /// Shaded frames, surface meshes, POV-Ray scenes and a movie of a run/enhance folder.
+    Render(render::RenderArgs),
 }
 
 fn main() {
@@ -76,6 +79,7 @@ fn main() {
         Cmd::Enhance(a) => enhance::main(a),
         Cmd::Bench(a) => bench::main(a),
         Cmd::Presets(a) => scene::presets_main(a),
+        Cmd::Render(a) => render::main(a),
         Cmd::Report(a) => match a.what {
             report::ReportWhat::ErrorVsTime(a) => report::main(a),
         },

@@ -395,6 +395,7 @@ where
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let bar = progress_bar(frames as u64);
     let mut log = StatsLog::new(out_dir);
+    let mut render = crate::render::RunHook::new(pipe.scene(), out_dir)?;
     for _ in 0..frames {
         let fo = pipe.step_frame()?;
         let f = fo.frame;
@@ -421,6 +422,10 @@ where
             }
         }
         write_heat_maps(out_dir, &s.output, &s.capture, f, &fo.layers, &fo.y)?;
+        if let Some(r) = render.as_mut() {
+            let diffuse = pipe.diffuse().unwrap_or(&[]);
+            r.frame(f, fo.stats.time, pipe.solver().positions(), diffuse)?;
+        }
         log.push(&fo.stats)?;
         bar.set_message(format!(
             "{} particles, flip {:.0} ms",
@@ -429,6 +434,9 @@ where
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if let Some(r) = render {
+        r.finish()?;
+    }
     Ok(())
 }
 

@@ -32,6 +32,8 @@
 //! * `[diffuse]` `enabled` [true].
 //! * `[output]` `ply` [true], `ply_every` [1], `heatmap_every` [30, 0 = never],
 //!   `heatmap_frames` [[]].
+//! * `[render]` `enabled` [false], `eye`, `target`, `fov`, `width`, `height`, `mesh`,
+//!   `pov`, `movie`, `every`, `[render.look]` (`spindrift_render::config`).
 
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Deserialize;
@@ -134,6 +136,8 @@ struct SceneFile {
     diffuse: DiffuseDef,
     #[serde(default)]
     output: OutputDef,
+    #[serde(default)]
+    render: spindrift_render::RenderSection,
 }
 
 #[derive(Deserialize, Debug, Clone)]
@@ -407,6 +411,8 @@ pub struct Scene {
     pub diffuse: DiffuseDef,
     /// Outputs.
     pub output: OutputDef,
+    /// `[render]`: shaded frames while running (`spindrift_render::config`).
+    pub render: spindrift_render::RenderSection,
 }
 
 /// Loads `SCENE` (a path to a TOML file, or a preset name), applies `--set` overrides and
@@ -903,6 +909,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
     if f.output.ply_every == 0 {
         bail!("output.ply_every must be at least 1");
     }
+    crate::render::check(&f.render)?;
     Ok(Scene {
         name: f.name.unwrap_or_else(|| default_name.to_string()),
         flip,
@@ -920,6 +927,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
         diffuse_enabled: f.diffuse.enabled,
         diffuse: f.diffuse.clone(),
         output: f.output,
+        render: f.render,
     })
 }
 

@@ -1,0 +1,283 @@
+//! `spindrift render DIR`: shaded frames (and meshes, POV-Ray scenes, a movie) of a folder
+//! written by `run` or `enhance`, and the `[render]` hook of `run`. Argument parsing only:
+//! the work is `spindrift_render` (a library an engine can call without files).
+
+use crate::scene::{self, Scene};
+use anyhow::{anyhow, bail, Result};
+use glam::Vec3;
+use spindrift_cpu::flip::Solid as FlipSolid;
+use spindrift_render::config::movie_format;
+use spindrift_render::mesh::MeshParams;
+use spindrift_render::sequence::{render_folder, FolderOptions, FrameWriter, Outputs};
+use spindrift_render::{Class, DiffusePoint, Domain, Frame, Solid, SolidTrack};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `spindrift render`.
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Folder with `fluid_NNNN.ply` and/or `diffuse_NNNN.ply` (run's or enhance's output).
+    pub dir: PathBuf,
+    /// Output folder [DIR].
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Image width.
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height.
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Eye position `x,y,z` [three-quarter view of the domain].
+    #[arg(long, value_parser = vec3)]
+    pub eye: Option<Vec3>,
+    /// Point looked at `x,y,z`.
+    #[arg(long, value_parser = vec3)]
+    pub target: Option<Vec3>,
+    /// Vertical field of view (degrees) [40].
+    #[arg(long)]
+    pub fov: Option<f32>,
+    /// The scene (TOML or preset) the folder was run with: domain, d_p, solids, [render].
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Fluid files, a pattern with one `*` (for enhance's outputs: its input particles).
+    #[arg(long)]
+    pub fluid: Option<String>,
+    /// Domain `xmin,ymin,zmin,xmax,ymax,zmax` [scene, enhance.json or bounding box].
+    #[arg(long, value_parser = domain6)]
+    pub domain: Option<[f32; 6]>,
+    /// Particle diameter d_p [scene, enhance.json or estimated].
+    #[arg(long)]
+    pub particle_diameter: Option<f32>,
+    /// Also write `surface_NNNN.ply` (splashsurf_lib).
+    #[arg(long)]
+    pub mesh: bool,
+    /// Also write `scene_NNNN.pov` (POV-Ray 3.7).
+    #[arg(long)]
+    pub pov: bool,
+    /// Movie: auto (MP4 with ffmpeg, else GIF), mp4, gif, none.
+    #[arg(long, default_value = "auto")]
+    pub movie: String,
+    /// Frames per second of the movie [stats.jsonl or 30].
+    #[arg(long)]
+    pub fps: Option<f64>,
+}
+
+fn vec3(s: &str) -> Result<Vec3, String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e}"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
+        _ => Err(format!("`{s}`: expected three finite numbers x,y,z")),
+    }
+}
+
+fn domain6(s: &str) -> Result<[f32; 6], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e}"))?;
+    v.try_into()
+        .map_err(|_| format!("`{s}`: expected six numbers"))
+}
+
+/// One line for a library error (its Display already names the cause; anyhow's chain would
+/// print the cause twice).
+fn one_line(e: spindrift_render::RenderError) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// The scene's solids for the renderer.
+fn solids(s: &Scene) -> Vec<SolidTrack> {
+    s.solids
+        .iter()
+        .map(|so| match so {
+            FlipSolid::Box { min, max } => SolidTrack::fixed(Solid::Box {
+                min: Vec3::from_array(*min),
+                max: Vec3::from_array(*max),
+            }),
+            FlipSolid::Sphere(m) => SolidTrack {
+                solid: Solid::Sphere {
+                    center: Vec3::from_array(m.centre),
+                    radius: m.radius,
+                },
+                amplitude: Vec3::from_array(m.amplitude),
+                period: m.period,
+                phase: m.phase,
+            },
+            FlipSolid::Terrain(hf) => {
+                let rows = hf
+                    .heights
+                    .chunks(hf.nx.max(1) as usize)
+                    .map(<[f32]>::to_vec)
+                    .collect();
+                SolidTrack::fixed(Solid::Terrain { heights: rows })
+            }
+        })
+        .collect()
+}
+
+/// `spindrift render`.
+pub fn main(a: RenderArgs) -> Result<()> {
+    let movie = movie_format(&a.movie).map_err(one_line)?;
+    let sc = a
+        .scene
+        .as_deref()
+        .map(|s| scene::load(s, &[]))
+        .transpose()?;
+    let sec = sc.as_ref().map(|s| s.render.clone()).unwrap_or_default();
+    let mut opts = FolderOptions {
+        fluid: a.fluid.clone(),
+        size: [a.width.unwrap_or(sec.width), a.height.unwrap_or(sec.height)],
+        eye: a.eye.or(sec.eye.map(Vec3::from_array)),
+        target: a.target.or(sec.target.map(Vec3::from_array)),
+        fov: a.fov.or(sec.fov),
+        domain: a
+            .domain
+            .map(|d| (Vec3::new(d[0], d[1], d[2]), Vec3::new(d[3], d[4], d[5]))),
+        particle_diameter: a.particle_diameter,
+        solids: Vec::new(),
+        look: sec.look.clone(),
+        outputs: Outputs {
+            dir: a.output.clone().unwrap_or_else(|| a.dir.clone()),
+            mesh: a.mesh,
+            pov: a.pov,
+            movie,
+            fps: a.fps.unwrap_or(0.0),
+            mesh_params: MeshParams::default(),
+        },
+    };
+    if let Some(s) = &sc {
+        opts.domain = opts
+            .domain
+            .or(Some((Vec3::ZERO, Vec3::from_array(s.flip.grid.size()))));
+        opts.particle_diameter = opts.particle_diameter.or(Some(s.particle_diameter));
+        opts.solids = solids(s);
+        if opts.outputs.fps <= 0.0 {
+            opts.outputs.fps = s.fps;
+        }
+    }
+    let rep = render_folder(&a.dir, &opts).map_err(one_line)?;
+    if let Some(d) = rep.domain {
+        println!(
+            "domain {:?}..{:?} ({}), d_p {:.5} ({})",
+            d.min.to_array(),
+            d.max.to_array(),
+            rep.domain_from,
+            d.particle_diameter,
+            rep.diameter_from
+        );
+    }
+    let p = &rep.passes;
+    println!(
+        "{} frames rendered into {} (render_NNNN.png{}{}): mean {:.1} ms/frame (background {:.1}, splat {:.1}, smooth {:.1}, shade {:.1}, whitewater {:.1}, composite {:.1}){}",
+        rep.frames,
+        opts.outputs.dir.display(),
+        if a.mesh { ", surface_NNNN.ply" } else { "" },
+        if a.pov { ", scene_NNNN.pov" } else { "" },
+        p.total(),
+        p.background,
+        p.splat,
+        p.smooth,
+        p.shade,
+        p.whitewater,
+        p.composite,
+        if a.mesh || a.pov { format!(", mesh {:.1} ms/frame", rep.mesh_ms) } else { String::new() }
+    );
+    match rep.movie {
+        Some(m) => println!("movie: {}", m.display()),
+        None => println!("movie: none"),
+    }
+    Ok(())
+}
+
+/// The `[render]` hook of `run`: renders the frames `run` writes when `[render] enabled`.
+pub struct RunHook {
+    writer: FrameWriter,
+    solids: Vec<SolidTrack>,
+    every: u32,
+}
+
+impl RunHook {
+    /// `None` unless the scene's `[render]` is enabled.
+    pub fn new(s: &Scene, out: &Path) -> Result<Option<RunHook>> {
+        let sec = &s.render;
+        if !sec.enabled {
+            return Ok(None);
+        }
+        let max = Vec3::from_array(s.flip.grid.size());
+        let domain = Domain {
+            min: Vec3::ZERO,
+            max,
+            particle_diameter: s.particle_diameter,
+        };
+        let outputs = Outputs {
+            dir: out.to_path_buf(),
+            mesh: sec.mesh,
+            pov: sec.pov,
+            movie: movie_format(&sec.movie).map_err(one_line)?,
+            fps: s.fps,
+            mesh_params: MeshParams::default(),
+        };
+        let writer = FrameWriter::new(
+            sec.camera(Vec3::ZERO, max)?,
+            sec.look.clone(),
+            domain,
+            outputs,
+        )?;
+        Ok(Some(RunHook {
+            writer,
+            solids: solids(s),
+            every: sec.every,
+        }))
+    }
+
+    /// Renders frame `f` (at time `t`) if `[render] every` selects it.
+    pub fn frame(
+        &mut self,
+        f: u32,
+        t: f64,
+        fluid: &[[f32; 3]],
+        diffuse: &[spindrift_cpu::diffuse::DiffuseParticle],
+    ) -> Result<()> {
+        if !f.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        let d: Vec<DiffusePoint> = diffuse
+            .iter()
+            .map(|p| DiffusePoint {
+                position: p.position,
+                class: Class::from_code(p.class() as u8).unwrap_or(Class::Spray),
+            })
+            .collect();
+        let solids: Vec<Solid> = self.solids.iter().map(|s| s.at(t)).collect();
+        self.writer.write_frame(
+            f,
+            &Frame {
+                fluid,
+                diffuse: &d,
+                solids: &solids,
+            },
+        )?;
+        Ok(())
+    }
+
+    /// Writes the movie and says which was written.
+    pub fn finish(self) -> Result<()> {
+        match self.writer.finish().map_err(one_line)? {
+            Some(m) => eprintln!("movie: {}", m.display()),
+            None => eprintln!("movie: none"),
+        }
+        Ok(())
+    }
+}
+
+/// Checks a scene's `[render]` section (called by the scene loader).
+pub fn check(sec: &spindrift_render::RenderSection) -> Result<()> {
+    if let Err(e) = sec.validate() {
+        bail!("render: {e}");
+    }
+    Ok(())
+}
