@@ -8,7 +8,7 @@ in one run: time ratio and each one's error against a float64 reference.
 
 OpenCV pads with BORDER_REFLECT and works in float32 with an approximate reciprocal, so its
 error is measured in the interior (2r from the border); spindrift's is given both in the
-interior and on the whole image (it clips windows at the border, as SPEC §2 fixes). Times
+interior and on the whole image (it clips windows at the border, as docs/DESIGN.md §3.2 fixes). Times
 are medians over --repeat calls in-process (OpenCV through Python, spindrift through
 `spindrift bench filter --input`), on the whole image, one thread count (the default) each.
 """

@@ -1,4 +1,4 @@
-//! FLIP substep and capture + peeling at the dam-break preset size (SPEC §3: 96×64×48
+//! FLIP substep and capture + peeling at the dam-break preset size (docs/DESIGN.md §5: 96×64×48
 //! cells, 248,832 particles, 288×144 pixels, #D = 4, λ = 3·d_p), after 0.25 s of collapse.
 //!
 //! `cargo bench -p spindrift-cpu --bench flip` first prints medians of the per-stage split

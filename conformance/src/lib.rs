@@ -181,7 +181,7 @@ pub const TOLERANCES: &[Tolerance] = &[
         max_abs: 0.0,
         mean_abs: 0.0,
     },
-    // y after the full solve (SPEC target: 1e-5 abs).
+    // y after the full solve (target: 1e-5 abs).
     Tolerance {
         stage: "analysis",
         max_ulp: 4,

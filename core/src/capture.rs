@@ -1,4 +1,4 @@
-//! Depth capture and depth peeling (paper §4.1 and §4.4, SPEC §1 steps 2–4), as pure
+//! Depth capture and depth peeling (paper §4.1 and §4.4, docs/DESIGN.md §3.1), as pure
 //! per-pixel and per-particle functions that every backend maps over its buffers.
 //!
 //! ## The camera

@@ -1,5 +1,5 @@
 //! Diffuse-particle force laws (paper §5.2, eq. 15, after Ihmsen et al. 2012), with the
-//! sign of the drag corrected (SPEC §2): drag pulls a bubble *toward* the fluid velocity.
+//! sign of the drag corrected (docs/DESIGN.md §4.2): drag pulls a bubble *toward* the fluid velocity.
 //!
 //! * Spray is ballistic: [`spray_step`] integrates gravity exactly (a parabola).
 //! * Foam moves with the fluid: [`foam_step`].

@@ -1,4 +1,4 @@
-//! Surface features of one depth layer (SPEC §2), per pixel.
+//! Surface features of one depth layer (docs/DESIGN.md §3.3), per pixel.
 //!
 //! Buffers: depth is normalised (see [`crate::image`]); a velocity buffer holds 4 floats per
 //! pixel `(vx, vy, vz, w)` where `w > 0` marks a pixel that has a velocity; a feature buffer

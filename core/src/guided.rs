@@ -1,4 +1,4 @@
-//! The guided filter of He et al. with guidance = input (paper eq. 4–8, SPEC §2).
+//! The guided filter of He et al. with guidance = input (paper eq. 4–8, docs/DESIGN.md §3.2).
 //!
 //! Windows are the `(2r+1)²` squares clipped at the image border; every mean is a box sum
 //! divided by the number of pixels it covers. Pixels without fluid ([`crate::EMPTY`]) are

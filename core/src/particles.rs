@@ -1,4 +1,4 @@
-//! Diffuse-particle stages (paper §5.2, §6.4, §6.5; SPEC §2): the particle record every
+//! Diffuse-particle stages (paper §5.2, §6.4, §6.5; docs/DESIGN.md §4): the particle record every
 //! backend stores, the per-particle math it maps over its pool, the [`Collider`] trait for
 //! solids, and the kernel trait [`ParticleStages`].
 //!
@@ -399,7 +399,7 @@ impl FluidSample {
 // ---------------------------------------------------------------------------------------
 // Advection.
 
-/// The bubble drag law (SPEC §2: drag pulls toward the fluid velocity).
+/// The bubble drag law (docs/DESIGN.md §4.2: drag pulls toward the fluid velocity).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum DragModel {
     /// Ihmsen's per-step form `v + dt·(−k_b·g) + k_d·(v_f − v)` with `k_d ∈ [0, 2)`

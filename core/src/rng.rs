@@ -1,4 +1,4 @@
-//! Counter-based random numbers (SPEC §2): a hash of (seed, frame, node, index), written
+//! Counter-based random numbers (docs/DESIGN.md §4.4): a hash of (seed, frame, node, index), written
 //! with 32-bit wrapping integer operations only, so WGSL reproduces it bit for bit and a
 //! seeded run repeats exactly on any backend and any thread count.
 

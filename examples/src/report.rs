@@ -1,4 +1,4 @@
-//! `spindrift report error-vs-time` (SPEC §4): the analysis's error against a float64
+//! `spindrift report error-vs-time` (docs/DESIGN.md §6.5): the analysis's error against a float64
 //! reference run to tight convergence, against its run time, over solver schedules,
 //! iteration caps and tolerances, depth-buffer resolutions, #D and backends.
 //!

@@ -1,4 +1,4 @@
-//! `spindrift run` and `spindrift presets` end to end (SPEC §5), at reduced grids.
+//! `spindrift run` and `spindrift presets` end to end (docs/DESIGN.md §6), at reduced grids.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! Bad scene files give one clear error that names the key, and write nothing (SPEC §5).
+//! Bad scene files give one clear error that names the key, and write nothing (docs/DESIGN.md §6.3).
 
 use std::process::Command;
 

@@ -1,4 +1,4 @@
-//! Diffuse materials on the CPU (issue 4; paper §5, §6.4, §6.5; SPEC §2): spray, foam and
+//! Diffuse materials on the CPU (issue 4; paper §5, §6.4, §6.5; docs/DESIGN.md §4): spray, foam and
 //! bubbles seeded where the analysis criterion `y_All` is high, classified by their fluid
 //! neighbours and advected by the force laws of `spindrift_core::diffuse`.
 //!

@@ -1,4 +1,4 @@
-//! Binary little-endian PLY output of diffuse particles (SPEC §5): `diffuse_NNNN.ply` with
+//! Binary little-endian PLY output of diffuse particles (docs/DESIGN.md §6.2): `diffuse_NNNN.ply` with
 //! float `x y z vx vy vz`, uchar `class` (0 spray, 1 foam, 2 bubble), float `lifetime`:
 //! 29 bytes per vertex.
 
