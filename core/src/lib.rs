@@ -2,7 +2,7 @@
 //!
 //! The `no_std` mathematics of spindrift (Qiu et al. 2016, "Novel fluid detail enhancement
 //! based on multi-layer depth regression analysis and FLIP fluid simulation"), with the
-//! corrections of `SPEC.md`:
+//! corrections of `docs/DESIGN.md` §7:
 //!
 //! * [`guided`] — the guided filter (eq. 4–8) on clipped windows, with box sums whose cost
 //!   does not depend on the radius, and the multi-scale detail feature.
@@ -66,6 +66,11 @@
 // Math code: index loops over small fixed matrices read like the equations they implement,
 // and `!(x > 0)` is the deliberate NaN-rejecting form of a comparison.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
+/// The snippets of `core/README.md`, compiled and run by `cargo test --doc`.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
 
 #[cfg(feature = "alloc")]
 extern crate alloc;
