@@ -25,6 +25,8 @@ use wide::{f32x4 as fvec, i32x4 as ivec, CmpLt};
 const MIN_CHUNK: usize = 16_384;
 /// Upper bound on histogram entries (chunks × cells) of one sort.
 const MAX_HIST: usize = 1 << 25;
+/// The widest fluid bounding box [`FluidGrid::build`] bins, in search radii per axis.
+pub const MAX_EXTENT: f32 = (1u32 << 24) as f32;
 
 /// Scratch of [`counting_sort`], reused between calls.
 #[derive(Debug, Default)]
@@ -241,8 +243,9 @@ fn fitted_spec(lo: Vec3, hi: Vec3, cell: f32) -> HashGridSpec {
     loop {
         let side = Vec3::new(h / X_SPLIT, h, h);
         let ext = (hi - lo) / side;
-        // floor + 1 cells: the upper corner itself falls inside.
-        let d = |e: f32| (e.max(0.0).floor() as u64 + 1).min(1 << 40);
+        // floor + 1 cells: the upper corner itself falls inside (saturating: `as u64`
+        // saturates at u64::MAX for a huge extent, and + 1 must not wrap it to 0 cells).
+        let d = |e: f32| (e.max(0.0).floor() as u64).saturating_add(1).min(1 << 40);
         let (nx, ny, nz) = (d(ext.x), d(ext.y), d(ext.z));
         let total = nx.saturating_mul(ny).saturating_mul(nz);
         if total <= MAX_HASH_CELLS as u64 {
@@ -335,6 +338,16 @@ impl FluidGrid {
         } else {
             (Vec3::ZERO, Vec3::ZERO)
         };
+        // Beyond MAX_EXTENT search radii float32 positions no longer resolve the radius,
+        // and the cells the bounded table allows would each hold most of the fluid.
+        let ext = (hi - lo) / self.base_cell;
+        if ext.max_element().is_nan() || ext.max_element() > MAX_EXTENT {
+            return Err(CoreError::InvalidParameter {
+                name: "fluid bounding box extent (in search radii; at most 2^24)",
+                value: ext.max_element() as f64,
+            }
+            .into());
+        }
         self.bounds = (lo, hi);
         self.spec = fitted_spec(lo, hi, self.base_cell);
         self.inv_cell = self.spec.cell.recip();
@@ -837,5 +850,34 @@ mod tests {
             .unwrap();
         let (n, wv, w) = g.sample(Vec3::splat(0.5), 0.1);
         assert_eq!((n, wv, w), (1, Vec3::ZERO, 1.0));
+    }
+
+    #[test]
+    fn an_extent_beyond_the_limit_is_a_typed_error_not_a_panic() {
+        // Two particles 1e19 apart with a search radius of 0.06: the cell count along y
+        // once wrapped to 0 (and the sort panicked on a zero chunk size).
+        for far in [1e19f32, 3e38, f32::MAX] {
+            let pts = [
+                Vec3::ZERO,
+                Vec3::new(0.0, far, 0.0),
+                Vec3::new(0.0, -far, 0.0),
+            ];
+            let mut g = FluidGrid::new(0.06).unwrap();
+            let e = g.build(pts.len(), |i| pts[i], |_| Vec3::ZERO).unwrap_err();
+            assert!(e.to_string().contains("extent"), "{far}: {e}");
+        }
+        // Just inside the limit the grid is built and still finds neighbours.
+        let pts = [
+            Vec3::ZERO,
+            Vec3::new(0.0, 1e5, 0.0),
+            Vec3::new(0.01, 0.0, 0.0),
+        ];
+        let mut g = FluidGrid::new(0.06).unwrap();
+        g.build(pts.len(), |i| pts[i], |_| Vec3::ZERO).unwrap();
+        assert_eq!(g.count(Vec3::ZERO, 0.06), 2);
+        assert!(fitted_spec(Vec3::ZERO, Vec3::splat(1e30), 0.06)
+            .dims
+            .iter()
+            .all(|&d| d > 0));
     }
 }

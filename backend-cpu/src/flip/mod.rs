@@ -58,6 +58,16 @@ pub enum FlipError {
         /// Where it was found.
         what: &'static str,
     },
+    /// The CFL step collapsed: at the current step the frame would need more than
+    /// [`MAX_SUBSTEPS`] substeps.
+    TooManySubsteps {
+        /// Substeps the frame would need at the current step.
+        needed: f64,
+        /// The current step (s).
+        dt: f64,
+        /// The fastest particle (m/s).
+        speed: f64,
+    },
 }
 
 impl core::fmt::Display for FlipError {
@@ -67,6 +77,10 @@ impl core::fmt::Display for FlipError {
                 write!(f, "FLIP parameter `{name}` = {value} is out of range")
             }
             FlipError::NonFinite { what } => write!(f, "FLIP: non-finite {what}"),
+            FlipError::TooManySubsteps { needed, dt, speed } => write!(
+                f,
+                "FLIP: the CFL step fell to {dt:.3e} s (particles at {speed:.3e} m/s): the frame would need {needed:.3e} substeps, more than {MAX_SUBSTEPS}"
+            ),
         }
     }
 }
@@ -339,6 +353,10 @@ struct EmitterState {
 }
 
 /// The 8 corner offsets of a cell.
+/// The most substeps [`FlipSolver::advance_frame`] takes for one frame before it gives up
+/// with an error (a CFL step that collapsed: a speed no physical flow of the scene reaches).
+pub const MAX_SUBSTEPS: u32 = 1_000;
+
 const CORNERS: [(u32, u32, u32); 8] = [
     (0, 0, 0),
     (1, 0, 0),
@@ -681,6 +699,15 @@ impl FlipSolver {
         let mut remaining = frame_dt;
         while remaining > 0.0 {
             let dt = split_substep(remaining, self.cfl_step()?);
+            // Give up as soon as the step collapses, not MAX_SUBSTEPS steps later.
+            let needed = rep.substeps as f64 + (remaining as f64 / dt as f64).ceil();
+            if needed.is_nan() || needed > MAX_SUBSTEPS as f64 {
+                return Err(FlipError::TooManySubsteps {
+                    needed,
+                    dt: dt as f64,
+                    speed: self.max_speed() as f64,
+                });
+            }
             let s = self.step(dt)?;
             remaining = if dt >= remaining { 0.0 } else { remaining - dt };
             rep.substeps += 1;
@@ -695,12 +722,6 @@ impl FlipSolver {
             rep.lost_in_solid += s.lost_in_solid;
             rep.solid_pushouts += s.solid_pushouts;
             rep.dt_range = [rep.dt_range[0].min(dt), rep.dt_range[1].max(dt)];
-            if rep.substeps > 100_000 {
-                return Err(FlipError::InvalidParameter {
-                    name: "substeps per frame (CFL step collapsed)",
-                    value: dt as f64,
-                });
-            }
         }
         Ok(rep)
     }
