@@ -2,19 +2,20 @@
 
 use crate::backend::BackendChoice;
 use crate::io::{finite_range, heat_map_png, read_npy, write_atomic, write_npy_f32};
+use crate::outdir::OutputDir;
 use anyhow::{anyhow, bail, Context, Result};
 use spindrift_core::analysis::Analyzer;
 use spindrift_core::params::SetError;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Arguments of `spindrift analyze`.
 #[derive(clap::Args)]
 pub struct AnalyzeArgs {
     /// Glob of depth frames: 2-D float32/float64 `.npy` (h, w), world units below the
-    /// camera; non-finite = no fluid. Sorted by name.
+    /// camera; NaN/±inf = no fluid, |depth| must be below 1e19. Sorted by name.
     #[arg(long)]
     pub depth: String,
     /// Glob of velocity frames: `.npy` of shape (h, w, 3), one per depth frame.
@@ -26,9 +27,13 @@ pub struct AnalyzeArgs {
     /// Particle diameter d_p in world units.
     #[arg(long)]
     pub particle_diameter: f32,
-    /// Output folder (created if missing).
+    /// Output folder (created if missing; refused when not empty, unless --force).
     #[arg(long)]
     pub output: PathBuf,
+    /// Write into a non-empty --output: spindrift's earlier outputs there are deleted
+    /// first, other files kept.
+    #[arg(long)]
+    pub force: bool,
     /// Backend.
     #[arg(long, value_enum, default_value_t = BackendChoice::Cpu)]
     pub backend: BackendChoice,
@@ -100,6 +105,7 @@ pub fn load_frames(depth: &str, velocity: Option<&str>) -> Result<(Dims, Vec<Fra
             ),
             _ => {}
         }
+        crate::limits::check_values(dp, a.to_f32().iter().map(|&v| v as f64), s[1], 1)?;
         let depth = a.to_f32();
         let velocity = match &vpaths {
             Some(vp) => {
@@ -115,6 +121,7 @@ pub fn load_frames(depth: &str, velocity: Option<&str>) -> Result<(Dims, Vec<Fra
                     );
                 }
                 let v = va.to_f32();
+                crate::limits::check_values(&vp[k], v.iter().map(|&c| c as f64), s[1], 3)?;
                 for (i, &d) in depth.iter().enumerate() {
                     if d.is_finite() && !(v[3 * i..3 * i + 3].iter().all(|c| c.is_finite())) {
                         bail!(
@@ -183,6 +190,7 @@ pub fn main(a: AnalyzeArgs) -> Result<()> {
     }
     let mut params = AnalysisParams::default();
     let (ds, vr) = apply_sets(&a.set, &mut params)?;
+    crate::limits::check_solver(&params, "--set ")?;
     let (dims, frames) = load_frames(&a.depth, a.velocity.as_deref())?;
     let depth_scale = ds.unwrap_or_else(|| {
         let m = frames[0]
@@ -201,43 +209,51 @@ pub fn main(a: AnalyzeArgs) -> Result<()> {
         scales.v_ref = v;
     }
     scales.validate()?;
-    match a.backend {
+    #[cfg(not(feature = "wgpu"))]
+    if a.backend == BackendChoice::Wgpu {
+        return Err(crate::backend::wgpu_unavailable());
+    }
+    let out = OutputDir::prepare(&a.output, a.force)?;
+    let res = match a.backend {
         BackendChoice::Cpu => {
             let b = spindrift_cpu::CpuBackend::new();
-            run_sequence(&b, dims, &frames, params, scales, &a.output, !a.no_images)
+            run_sequence(&b, dims, &frames, params, scales, &out, !a.no_images)
         }
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
                 let b = spindrift_wgpu::WgpuBackend::new()?;
-                run_sequence(&b, dims, &frames, params, scales, &a.output, !a.no_images)
+                run_sequence(&b, dims, &frames, params, scales, &out, !a.no_images)
             }
             #[cfg(not(feature = "wgpu"))]
             {
                 Err(crate::backend::wgpu_unavailable())
             }
         }
-    }
+    };
+    // Dropped unfinished, `out` removes what was written.
+    res?;
+    out.finish()
 }
 
-/// Runs the analysis and writes outputs through a staging folder that is moved into place
-/// only when every frame succeeded.
+/// Runs the analysis and writes outputs through a staging folder (an unpredictable name,
+/// created exclusively) that is moved into place only when every frame succeeded; on
+/// failure `out` removes everything.
 pub fn run_sequence<B: AnalysisBackend>(
     b: &B,
     dims: Dims,
     frames: &[Frame],
     params: AnalysisParams,
     scales: SceneScales,
-    out_dir: &Path,
+    out: &OutputDir,
     images: bool,
 ) -> Result<()>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
-    std::fs::create_dir_all(out_dir)
-        .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    let stage = out_dir.join(format!(".spindrift-staging-{}", std::process::id()));
-    std::fs::create_dir_all(&stage)?;
+    let out_dir = out.path();
+    let (staging, _guard) = crate::outdir::temp_dir_in(out_dir, ".spindrift-staging-")?;
+    let stage = staging.path();
     let res = (|| -> Result<Vec<PathBuf>> {
         let mut written = Vec::new();
         let mut an = Analyzer::new(b, dims, 1, params, scales)?;
@@ -285,17 +301,15 @@ where
         written.push(PathBuf::from("analysis.jsonl"));
         Ok(written)
     })();
-    match res {
-        Ok(files) => {
-            for f in files {
-                std::fs::rename(stage.join(&f), out_dir.join(&f))?;
-            }
-            std::fs::remove_dir_all(&stage).ok();
-            Ok(())
-        }
-        Err(e) => {
-            std::fs::remove_dir_all(&stage).ok();
-            Err(e)
-        }
+    for f in res? {
+        let to = out_dir.join(&f);
+        crate::outdir::publish(
+            || {
+                std::fs::rename(stage.join(&f), &to)
+                    .with_context(|| format!("cannot move output into {}", to.display()))
+            },
+            &to,
+        )?;
     }
+    Ok(())
 }

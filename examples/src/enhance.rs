@@ -64,6 +64,7 @@ use crate::enhancer::{
     EnhancerConfig, StatsLog,
 };
 use crate::io::write_atomic;
+use crate::outdir::OutputDir;
 use crate::ply::{read_particles, ParticleFrame};
 use crate::scene::{apply_set, DiffuseDef, OutputDef};
 use anyhow::{anyhow, bail, Context, Result};
@@ -116,6 +117,8 @@ pub struct EnhanceArgs {
     /// domain.gravity), repeatable.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub out: crate::outdir::OutputArgs,
 }
 
 /// The settings `--set` can change.
@@ -239,8 +242,8 @@ fn settings(sets: &[String]) -> Result<Settings> {
                         .try_into()
                         .map_err(|_| anyhow!("domain.gravity: expected [x, y, z], got {v}"))?;
                     let g = Vec3::new(g[0] as f32, g[1] as f32, g[2] as f32);
-                    if !(g.is_finite() && g.length() > 0.0) {
-                        bail!("domain.gravity: must be finite and non-zero");
+                    if !(g.length().is_finite() && g.length() > 0.0) {
+                        bail!("domain.gravity = {v}: must be non-zero, its magnitude a finite float32");
                     }
                     st.gravity = g;
                 }
@@ -602,9 +605,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     if !(dp.is_finite() && dp > 0.0) {
         bail!("--particle-diameter {dp}: must be positive");
     }
-    if !(a.fps.is_finite() && a.fps > 0.0) {
-        bail!("--fps {}: must be positive", a.fps);
-    }
+    crate::limits::check_fps("--fps", a.fps)?;
     let pixel = a.pixel_size.unwrap_or(dp);
     if !(pixel.is_finite() && pixel > 0.0) {
         bail!("--pixel-size {pixel}: must be positive");
@@ -677,6 +678,25 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
         }
     };
     let size = domain.max - domain.min;
+    let max_side = crate::limits::MAX_EXTENT_DP * dp;
+    if size.max_element().is_nan() || size.max_element() > max_side {
+        let from = if given.is_some() {
+            "--domain"
+        } else {
+            "the particles' bounding box"
+        };
+        bail!(
+            "{from}: a side of {:e} is more than 2^20 particle diameters ({max_side:e}); give a smaller --domain (particles outside it are left out) or check the positions",
+            size.max_element()
+        );
+    }
+    let max_count = info.iter().map(|i| i.count).max().unwrap_or(0);
+    // Three frames in memory (positions, velocities, ids) and the fluid grid: 256 bytes a
+    // particle.
+    crate::limits::check_memory(
+        256.0 * max_count as f64,
+        &format!("{max_count} particles in a frame"),
+    )?;
     let capture = CaptureParams::new(size.x, size.z, size.y, dp, pixel, st.kernel_radius_dp * dp)
         .map_err(|e| anyhow!("capture: {e}"))?;
     if capture.dims().len() > 1 << 24 {
@@ -760,11 +780,12 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
     if a.backend == BackendChoice::Wgpu {
         return Err(crate::backend::wgpu_unavailable());
     }
+    a.out.apply_memory_budget()?;
     let p = plan(&a)?;
     match a.backend {
         BackendChoice::Cpu => {
             let e = Enhancer::with_backend(p.config, spindrift_cpu::CpuBackend::new())?;
-            enhance_frames(e, p, &a.output)
+            enhance_frames(e, p, &a.output, a.out.force)
         }
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
@@ -773,7 +794,7 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
                 let mut e = Enhancer::with_backend(p.config, g)?;
                 e.use_gpu_capture();
                 e.use_gpu_diffuse()?;
-                enhance_frames(e, p, &a.output)
+                enhance_frames(e, p, &a.output, a.out.force)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
@@ -781,12 +802,35 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
     }
 }
 
-/// Pass 2: every frame through the enhancer, outputs written as `run` writes them.
-fn enhance_frames<B: AnalysisBackend>(mut e: Enhancer<B>, p: Plan, out: &Path) -> Result<()>
+/// Pass 2 into `out` ([`OutputDir`]: refused when not empty unless `force`, removed
+/// again when a frame fails).
+fn enhance_frames<B: AnalysisBackend>(
+    e: Enhancer<B>,
+    p: Plan,
+    out: &Path,
+    force: bool,
+) -> Result<()>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let dir = OutputDir::prepare(out, force)?;
+    let mut done = 0;
+    match write_frames(e, p, out, &mut done) {
+        Ok(()) => dir.finish(),
+        Err(err) => Err(dir.abandon(err, done)),
+    }
+}
+
+/// Every frame through the enhancer, outputs written as `run` writes them.
+fn write_frames<B: AnalysisBackend>(
+    mut e: Enhancer<B>,
+    p: Plan,
+    out: &Path,
+    done: &mut u32,
+) -> Result<()>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
     write_atomic(&out.join("enhance.json"), |f| {
         serde_json::to_writer_pretty(&mut *f, &p.summary)?;
         Ok(f.write_all(b"\n")?)
@@ -898,6 +942,7 @@ where
         cur = next.take();
         next = read(k + 2)?;
         bar.inc(1);
+        *done += 1;
     }
     bar.finish_and_clear();
     Ok(())

@@ -453,6 +453,7 @@ where
         if !(config.fps.is_finite() && config.fps > 0.0) {
             return Err(anyhow!("fps = {}: must be positive", config.fps));
         }
+        crate::limits::check_enhancer(&config)?;
         let diffuse = match config.diffuse {
             Some((c, g)) => Some(Box::new(
                 DiffuseSystem::new(c, g).map_err(|e| anyhow!("diffuse: {e}"))?,

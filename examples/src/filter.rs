@@ -3,13 +3,14 @@
 use crate::backend::BackendChoice;
 use crate::io::{read_npy, write_npy_f32, write_npy_f64, NpyArray};
 use anyhow::{bail, Result};
-use spindrift_core::Dims;
+use spindrift_core::{Dims, EMPTY};
 use std::path::PathBuf;
 
 /// Arguments of `spindrift filter`.
 #[derive(clap::Args)]
 pub struct FilterArgs {
-    /// Input image: 2-D float32 or float64 `.npy`, shape (h, w).
+    /// Input image: 2-D float32 or float64 `.npy`, shape (h, w); NaN/±inf = no data
+    /// (left out of the means, NaN in the output); |value| must be below 1e19.
     #[arg(long)]
     pub input: PathBuf,
     /// Output `.npy` (float32, or float64 for a float64 input).
@@ -43,35 +44,42 @@ pub fn main(a: FilterArgs) -> Result<()> {
         bail!("--eps must be a finite value ≥ 0, got {}", a.eps);
     }
     let dims = Dims::new(shape[1] as u32, shape[0] as u32);
-    let check = |i: usize, v: f64| -> Result<()> {
-        if !v.is_finite() || v.abs() >= spindrift_core::image::EMPTY_THRESHOLD as f64 {
-            let (z, x) = (i / shape[1].max(1), i % shape[1].max(1));
-            bail!(
-                "{}: value {v} at row {z}, column {x} is not a finite number below 1e38",
-                a.input.display()
-            );
-        }
-        Ok(())
-    };
+    // One rule with `analyze` (crate::limits::check_values): NaN and ±∞ are pixels
+    // without data, left out of the means and written back as NaN.
     match arr {
         NpyArray::F32(img) => {
-            let data: Vec<f32> = img.iter().copied().collect();
-            for (i, &v) in data.iter().enumerate() {
-                check(i, v as f64)?;
+            crate::limits::check_values(&a.input, img.iter().map(|&v| v as f64), shape[1], 1)?;
+            let data: Vec<f32> = img
+                .iter()
+                .map(|&v| if v.is_finite() { v } else { EMPTY })
+                .collect();
+            drop(img);
+            let mut out = filter_f32(a.backend, dims, &data, a.radius, a.eps)?;
+            for (o, d) in out.iter_mut().zip(&data) {
+                if *d == EMPTY {
+                    *o = f32::NAN;
+                }
             }
-            let out = filter_f32(a.backend, dims, &data, a.radius, a.eps)?;
             write_npy_f32(&a.output, &shape, out)
         }
         NpyArray::F64(img) => {
-            let data: Vec<f64> = img.iter().copied().collect();
-            for (i, &v) in data.iter().enumerate() {
-                check(i, v)?;
-            }
+            crate::limits::check_values(&a.input, img.iter().copied(), shape[1], 1)?;
             if a.backend == BackendChoice::Wgpu {
                 bail!("the wgpu backend filters float32 images only; convert the input or use --backend cpu");
             }
+            let empty = EMPTY as f64;
+            let data: Vec<f64> = img
+                .iter()
+                .map(|&v| if v.is_finite() { v } else { empty })
+                .collect();
+            drop(img);
             let mut out = vec![0.0f64; data.len()];
             spindrift_cpu::guided::guided_filter(dims, &data, a.radius, a.eps, &mut out)?;
+            for (o, d) in out.iter_mut().zip(&data) {
+                if *d == empty {
+                    *o = f64::NAN;
+                }
+            }
             write_npy_f64(&a.output, &shape, out)
         }
     }

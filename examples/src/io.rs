@@ -1,14 +1,15 @@
 //! File formats of the tool: `.npy` in and out, heat-map PNGs, and atomic writes (write to
-//! a temporary name in the same folder, then rename, so a failure leaves no partial file).
+//! an unpredictable temporary name in the same folder, then rename, so a failure leaves no
+//! partial file).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{anyhow, Result};
 use ndarray::{ArrayD, IxDyn};
-use ndarray_npy::{ReadNpyExt, WriteNpyExt};
+use ndarray_npy::WriteNpyExt;
 use std::fs::File;
-use std::io::BufReader;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A 2-D or 3-D array read from `.npy`, with its original element type.
+#[derive(Debug)]
 pub enum NpyArray {
     /// float32 data.
     F32(ArrayD<f32>),
@@ -33,49 +34,38 @@ impl NpyArray {
     }
 }
 
-/// Reads a float32 or float64 `.npy` file (any other dtype is an error naming the file).
+/// Reads a float32 or float64 `.npy` file (any other dtype, a malformed header or a
+/// header whose shape the file does not hold is a one-line error naming the file;
+/// [`crate::npy`]).
 pub fn read_npy(path: &Path) -> Result<NpyArray> {
-    let open = || -> Result<BufReader<File>> {
-        Ok(BufReader::new(File::open(path).with_context(|| {
-            format!("cannot open {}", path.display())
-        })?))
-    };
-    if let Ok(a) = ArrayD::<f32>::read_npy(open()?) {
-        return Ok(NpyArray::F32(a.as_standard_layout().into_owned()));
-    }
-    match ArrayD::<f64>::read_npy(open()?) {
-        Ok(a) => Ok(NpyArray::F64(a.as_standard_layout().into_owned())),
-        Err(e) => bail!(
-            "{}: not a float32 or float64 .npy array ({e})",
-            path.display()
-        ),
-    }
+    crate::npy::read(path).map_err(|e| anyhow!("{}: {e}", path.display()))
 }
 
-/// A sibling temporary path for an atomic write.
-pub fn temp_path(path: &Path) -> PathBuf {
+/// Writes via `f` to a new file of an unpredictable name in `path`'s folder (created
+/// with O_EXCL, so a planted file or symlink is never written through), then renames it
+/// to `path` (which replaces a symlink there rather than following it). On failure the
+/// temporary file is removed; so is it when the process is interrupted
+/// ([`crate::outdir`]).
+pub fn write_atomic(path: &Path, f: impl FnOnce(&mut File) -> Result<()>) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
-}
-
-/// Writes `bytes` via `f` to a temporary file, then renames it to `path`.
-pub fn write_atomic(path: &Path, f: impl FnOnce(&mut File) -> Result<()>) -> Result<()> {
-    let tmp = temp_path(path);
-    let res = (|| {
-        let mut file =
-            File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
-        f(&mut file)?;
-        file.sync_all().ok();
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot move output into {}", path.display()))
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res
+    let (mut tmp, _guard) = crate::outdir::temp_file_in(dir, &format!(".{name}.tmp-"))?;
+    f(tmp.as_file_mut())?;
+    tmp.as_file().sync_all().ok();
+    crate::outdir::publish(
+        || {
+            tmp.persist(path)
+                .map(|_| ())
+                .map_err(|e| anyhow!("cannot move output into {}: {}", path.display(), e.error))
+        },
+        path,
+    )
 }
 
 /// Writes a float32 array of the given shape as `.npy`.

@@ -11,6 +11,10 @@ mod enhance;
 mod enhancer;
 mod filter;
 mod io;
+mod limits;
+mod memory;
+mod npy;
+mod outdir;
 mod ply;
 mod preview;
 mod render;
@@ -51,6 +55,8 @@ enum Cmd {
 }
 
 fn main() {
+    // Before any other thread: an interrupted command removes its partial outputs.
+    outdir::install_signal_cleanup();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

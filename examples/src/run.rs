@@ -18,8 +18,9 @@ use crate::enhancer::{
     write_diffuse_ply, write_frame_preview, write_heat_maps, Enhancer, EnhancerConfig, StatsLog,
 };
 use crate::io::write_atomic;
+use crate::outdir::OutputDir;
 use crate::scene::{self, Scene};
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use glam::Vec3;
 use serde::Serialize;
 use spindrift_core::particles::bulk_count;
@@ -54,6 +55,8 @@ pub struct RunArgs {
     /// Override a scene key: `section.key=VALUE` (VALUE in TOML syntax), repeatable.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub out: crate::outdir::OutputArgs,
 }
 
 pub use crate::enhancer::DiffuseCounts;
@@ -214,6 +217,7 @@ where
     /// solver runs on the CPU; the capture and the diffuse stage too, unless
     /// `use_gpu_capture` and `use_gpu_diffuse` move them to the GPU).
     pub fn with_backend(scene: Scene, backend: B) -> Result<Self> {
+        crate::limits::check_scene(&scene)?;
         let mut solver = FlipSolver::new(scene.flip, scene.solids.clone(), scene.emitters.clone())
             .map_err(|e| anyhow!("{e}"))?;
         solver.seed(&scene.fluid).map_err(|e| anyhow!("{e}"))?;
@@ -347,13 +351,14 @@ pub fn main(a: RunArgs) -> Result<()> {
     if let Some(s) = a.seed {
         sets.push(format!("particles.seed={s}"));
     }
+    a.out.apply_memory_budget()?;
     let scene = scene::load(&a.scene, &sets)?;
     let out_dir = a
         .output
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
     match a.backend {
-        BackendChoice::Cpu => run_frames(Pipeline::new(scene)?, &out_dir),
+        BackendChoice::Cpu => run_frames(Pipeline::new(scene)?, &out_dir, a.out.force),
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
@@ -363,7 +368,7 @@ pub fn main(a: RunArgs) -> Result<()> {
                 let mut pipe = Pipeline::with_backend(scene, g)?;
                 pipe.use_gpu_capture();
                 pipe.use_gpu_diffuse()?;
-                run_frames(pipe, &out_dir)
+                run_frames(pipe, &out_dir, a.out.force)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
@@ -385,14 +390,29 @@ impl Pipeline<spindrift_wgpu::WgpuBackend> {
     }
 }
 
-/// Runs every frame of the scene and writes its outputs.
-fn run_frames<B: AnalysisBackend>(mut pipe: Pipeline<B>, out_dir: &Path) -> Result<()>
+/// Runs every frame of the scene and writes its outputs; a failure removes them
+/// ([`OutputDir::abandon`]).
+fn run_frames<B: AnalysisBackend>(pipe: Pipeline<B>, out_dir: &Path, force: bool) -> Result<()>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
+    let out = OutputDir::prepare(out_dir, force)?;
+    let mut done = 0;
+    match write_frames(pipe, out_dir, &mut done) {
+        Ok(()) => out.finish(),
+        Err(e) => Err(out.abandon(e, done)),
+    }
+}
+
+fn write_frames<B: AnalysisBackend>(
+    mut pipe: Pipeline<B>,
+    out_dir: &Path,
+    done: &mut u32,
+) -> Result<()>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     let frames = pipe.scene().frames;
-    std::fs::create_dir_all(out_dir)
-        .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let bar = progress_bar(frames as u64);
     let mut log = StatsLog::new(out_dir);
     let mut render = crate::render::RunHook::new(pipe.scene(), out_dir)?;
@@ -432,6 +452,7 @@ where
             fo.stats.fluid_particles, fo.stats.flip
         ));
         bar.inc(1);
+        *done += 1;
     }
     bar.finish_and_clear();
     if let Some(r) = render {

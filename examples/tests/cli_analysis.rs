@@ -120,10 +120,10 @@ fn filter_rejects_bad_input_and_writes_nothing() {
         ]),
         "2-D",
     );
-    // Non-finite value.
-    let pn = t.path().join("nan.npy");
+    // A value at or beyond 1e19 (NaN and ±inf are pixels without data, as in analyze).
+    let pn = t.path().join("big.npy");
     let mut a = depth_image(8, 8, 0);
-    a[[3, 4]] = f32::NAN;
+    a[[3, 4]] = 1e30;
     write_npy(&pn, &a).unwrap();
     assert_clean_failure(
         &run(&[

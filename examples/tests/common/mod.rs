@@ -76,3 +76,88 @@ pub fn assert_diffuse_close(cpu: &Path, gpu: &Path, tol: f32) {
         small.len()
     );
 }
+
+/// Runs `spindrift` and kills it after `secs` seconds (a hang fails the test instead of
+/// blocking the suite); returns its output and whether it was killed.
+pub fn spindrift_within(args: &[&str], secs: u64) -> (Output, bool) {
+    spindrift_cmd_within(
+        Command::new(env!("CARGO_BIN_EXE_spindrift")).args(args),
+        secs,
+    )
+}
+
+/// [`spindrift_within`] for a prepared command.
+pub fn spindrift_cmd_within(cmd: &mut Command, secs: u64) -> (Output, bool) {
+    use std::process::Stdio;
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn spindrift");
+    let start = std::time::Instant::now();
+    let mut killed = false;
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed().as_secs() >= secs {
+            let _ = child.kill();
+            killed = true;
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    (child.wait_with_output().expect("output"), killed)
+}
+
+/// A bad input's contract: a non-zero exit within `secs` seconds, exactly one line on
+/// stderr that starts with `error:` and holds every needle (the bad value and its limit),
+/// no panic or abort, and nothing left in `out` (absent or empty).
+pub fn assert_refused(o: &(Output, bool), out: &Path, needles: &[&str]) {
+    let (o, killed) = o;
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!killed, "still running at the deadline: {err}");
+    assert!(!o.status.success(), "accepted; stderr: {err}");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "not an error exit (abort or signal?): {err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` not in: {err}");
+    }
+    let left: Vec<_> = match std::fs::read_dir(out) {
+        Ok(rd) => rd.filter_map(|e| e.ok()).map(|e| e.file_name()).collect(),
+        Err(_) => Vec::new(),
+    };
+    assert!(left.is_empty(), "left in {out:?}: {left:?} ({err})");
+}
+
+/// A `.npy` file with the header dict `dict` (padded as numpy pads it) and `data`.
+pub fn npy_bytes(dict: &str, data: &[u8]) -> Vec<u8> {
+    let mut h = dict.to_string();
+    while !(10 + h.len() + 1).is_multiple_of(64) {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend_from_slice(&(h.len() as u16).to_le_bytes());
+    b.extend_from_slice(h.as_bytes());
+    b.extend_from_slice(data);
+    b
+}
+
+/// A float32 little-endian `.npy` of the given shape and values.
+pub fn npy_f32(shape: &[usize], v: &[f32]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let shape = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let data: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    npy_bytes(
+        &format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}"),
+        &data,
+    )
+}
