@@ -247,6 +247,13 @@ fn update_y4(
     let yo = f32x4::from(yo);
     let ny = match step {
         YUpdate::Exact { inv_two_mu } => clamp_to(yp + z * f32x4::splat(inv_two_mu), zero, one),
+        YUpdate::Brier { kappa } => {
+            // core::regression::sigmoid lane by lane: e = expf(−|z|), then 1/(1+e) or e/(1+e).
+            use wide::CmpGe;
+            let e = crate::simd::exp_neg(-z.abs());
+            let h = z.cmp_ge(zero).blend(one / (one + e), e / (one + e));
+            clamp_to(yp + f32x4::splat(kappa) * (h - yp), zero, one)
+        }
         YUpdate::Explicit { alpha2, mu } => {
             let two_mu = f32x4::splat(2.0) * f32x4::splat(mu);
             clamp_to(

@@ -140,43 +140,81 @@ fn literal_paper_schedule_collapses_to_a_blank_map() {
     );
 }
 
-/// Mean |y_t − y_{t−1}| over the pixels and frames of a sequence.
-fn flicker(ys: &[Vec<f32>]) -> f64 {
+/// Mean |y_t − y_{t−1}| over the splash disc, frames `from..`.
+fn region_change(dims: Dims, ys: &[Vec<f32>], from: usize) -> f64 {
     let mut s = 0.0f64;
     let mut n = 0usize;
-    for w in ys.windows(2) {
-        for (a, b) in w[0].iter().zip(&w[1]) {
-            s += (a - b).abs() as f64;
+    for k in from.max(1)..ys.len() {
+        for i in (0..dims.len()).filter(|&i| in_splash(dims, i)) {
+            s += (ys[k][i] - ys[k - 1][i]).abs() as f64;
             n += 1;
         }
     }
     s / n as f64
 }
 
+/// Whether the splash is present in frame k: a seeded fair coin per frame.
+fn coin(k: u32) -> bool {
+    let mut h = k.wrapping_mul(0x9e37_79b9) ^ 0x5bd1_e995;
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x2c1b_3c6d);
+    h ^= h >> 12;
+    h & 1 == 1
+}
+
 #[test]
-fn temporal_term_reduces_flicker() {
-    // A noisy sequence: a surface whose depth and velocity noise (1 d_p, 1 v_ref) puts
-    // many pixels' logits near 0 every frame. Without the temporal term (μ = 0, the exact
-    // y step is then a hard threshold) y flips between 0 and 1; with μ = 5 it moves by at
-    // most θ·x/10 per frame.
-    let dims = Dims::new(64, 32);
-    let seq = || (0..40u32).map(move |k| calm_frame(dims, k, 1.0));
-    let with = run(dims, AnalysisParams::default(), seq());
+fn a_recurring_splash_is_remembered_and_calm_water_stays_calm() {
+    // The splash region is present in a random half of 75 frames. The default criterion
+    // (Brier y step, κ = β/(β + μ) = ½) must keep it high on the frames where it is
+    // present, and change less from frame to frame than without the temporal term.
+    let dims = Dims::new(96, 48);
+    let present: Vec<bool> = (0..75).map(coin).collect();
+    let frames = || {
+        present.clone().into_iter().enumerate().map(move |(k, on)| {
+            if on {
+                splash_frame(dims, k as u32)
+            } else {
+                calm_frame(dims, k as u32, 0.01)
+            }
+        })
+    };
+    let with = run(dims, AnalysisParams::default(), frames());
     let p0 = AnalysisParams {
         mu: 0.0,
         ..Default::default()
     };
-    let without = run(dims, p0, seq());
-    let (fw, fo) = (flicker(&with), flicker(&without));
-    eprintln!("flicker (mean |y_t − y_t−1|): mu=5 {fw:.4}, mu=0 {fo:.4}");
-    assert!(
-        fo > 0.1,
-        "the sequence must be noisy enough to flicker without μ: {fo}"
+    let without = run(dims, p0, frames());
+    let mut lowest = 1.0f32;
+    for k in 25..75 {
+        if present[k] {
+            lowest = lowest.min(split_means(dims, &with[k]).0);
+        }
+    }
+    let (cw, c0) = (
+        region_change(dims, &with, 25),
+        region_change(dims, &without, 25),
     );
-    assert!(
-        fw < 0.1 * fo,
-        "temporal term should cut flicker tenfold: {fw} vs {fo}"
+    eprintln!(
+        "present frames after 25: lowest mean y {lowest:.3}; mean |Δy| mu=5 {cw:.3}, mu=0 {c0:.3}"
     );
+    assert!(present[25..].iter().filter(|&&p| p).count() >= 15);
+    assert!(lowest >= 0.3, "the criterion forgot the splash: {lowest}");
+    assert!(c0 > 0.3, "without μ the region must toggle: {c0}");
+    assert!(cw <= 0.8 * c0, "temporal term: {cw} vs {c0} without it");
+    // A calm, noisy surface (1 d_p of depth noise, 1 v_ref of velocity noise) keeps fewer
+    // than 1% of its pixels above 0.5 in every frame.
+    let calm = run(
+        dims,
+        AnalysisParams::default(),
+        (0..40u32).map(|k| calm_frame(dims, k, 1.0)),
+    );
+    for (k, y) in calm.iter().enumerate() {
+        let high = y.iter().filter(|&&v| v > 0.5).count();
+        assert!(
+            (high as f64) < 0.01 * y.len() as f64,
+            "frame {k}: {high} pixels above 0.5"
+        );
+    }
 }
 
 #[test]

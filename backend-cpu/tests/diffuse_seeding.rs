@@ -13,6 +13,8 @@ fn config(rate: f32, lifetime: f32) -> DiffuseConfig {
         seeding: SeedParams {
             rate,
             lifetime_scale: [lifetime; 3],
+            // The emission law alone (the kinetic gate has its own tests in the core).
+            speed_max: 0.0,
             ..SeedParams::default()
         },
         n_max: 1000,

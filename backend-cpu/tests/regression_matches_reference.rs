@@ -172,6 +172,7 @@ fn update_y_matches_reference() {
             alpha2: 0.01f32,
             mu: 5.0,
         },
+        YUpdate::Brier { kappa: 0.5f32 },
     ] {
         let mut y = yp.clone();
         b.update_y(dims, &f, &yp, &theta, true, step, &mut y)
@@ -190,6 +191,9 @@ fn update_y_matches_reference() {
                 YUpdate::Explicit { alpha2, mu } => YUpdate::Explicit {
                     alpha2: alpha2 as f64,
                     mu: mu as f64,
+                },
+                YUpdate::Brier { kappa } => YUpdate::Brier {
+                    kappa: kappa as f64,
                 },
             };
             let t64 = [0.5, 0.25, 0.125, 1.0];

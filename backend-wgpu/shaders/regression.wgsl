@@ -23,7 +23,8 @@ struct Params {
     chunks: u32,
     intercept: u32,
     hessian: u32,
-    // y update: 0 exact (`a` = 1/(2μ)), 1 explicit (`a` = α2, `b` = μ), 2 exact with μ = 0
+    // y update: 0 exact (`a` = 1/(2μ)), 1 explicit (`a` = α2, `b` = μ), 2 exact with μ = 0,
+    // 3 Brier (`a` = κ)
     // (1/(2μ) = ∞: a hard threshold, passed as a mode since WGSL has no reliable ∞).
     explicit_step: u32,
     a: f32,
@@ -209,6 +210,15 @@ fn update_y_pixel(f: vec4<f32>, yv: f32, yp: f32, theta: vec4<f32>, intercept: b
     }
     if params.explicit_step == 2u {
         return select(0.0, 1.0, z > 0.0); // clamp01(y' + z·∞), NaN (z = 0) → 0
+    }
+    if params.explicit_step == 3u {
+        // Brier form (core::regression::YUpdate::Brier): a = κ, h = core::regression::sigmoid
+        let e = exp_neg(-abs(z));
+        var h = e / (1.0 + e);
+        if z >= 0.0 {
+            h = 1.0 / (1.0 + e);
+        }
+        return clamp01(yp + params.a * (h - yp));
     }
     // eq. 12 (core::regression::explicit_y_step_unclamped): a = α2, b = μ
     return clamp01(yv - params.a * (-z + 2.0 * params.b * (yv - yp)));

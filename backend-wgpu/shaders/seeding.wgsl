@@ -20,6 +20,10 @@ struct Params {
     pad: f32,
     jitter: f32,
     one: f32,
+    gate_lo2: f32,
+    gate_inv_span: f32,
+    max_gap: f32,
+    pad1: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -164,6 +168,15 @@ fn emission_ramp(y: f32, y_min: f32) -> f32 {
     return clamp01((y - y_min) / (1.0 - y_min));
 }
 
+// core::seeding::kinetic_gate
+fn kinetic_gate(v: vec3<f32>) -> f32 {
+    if !(params.gate_inv_span > 0.0) {
+        return 1.0;
+    }
+    let v2 = opaque(opaque(v.x * v.x) + opaque(v.y * v.y)) + opaque(v.z * v.z);
+    return clamp01(opaque(v2 - params.gate_lo2) * params.gate_inv_span);
+}
+
 @compute @workgroup_size(64)
 fn seed_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     ONE = params.one;
@@ -184,7 +197,12 @@ fn seed_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         let top = c.depth[0];
         let bottom = c.depth[c.layers - 1u] + params.pad;
         let d = top + opaque((bottom - top) * draw(node, slot, 1u));
-        let p = params.p_unit * emission_ramp(y_at(d), params.y_min);
+        let v_f = velocity_at(d);
+        let above = u32(lerp_weights(d).x);
+        var p = opaque(params.p_unit * emission_ramp(y_at(d), params.y_min)) * kinetic_gate(v_f);
+        if opaque(d - c.depth[above]) > params.max_gap {
+            p = 0.0; // in the air between two layers
+        }
         let pm = p * params.max_emission_scale;
         let saturated = pm >= 1.0;
         // `pm` NaN compares false: rejected, as in the core.
@@ -205,7 +223,6 @@ fn seed_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
                 params.origin_z + opaque((fj + draw(node, slot, 3u)) * s),
                 0.0,
             );
-            let v_f = velocity_at(d);
             let j = vec3<f32>(
                 opaque(params.jitter * (2.0 * draw(node, slot, 4u) - 1.0)),
                 opaque(params.jitter * (2.0 * draw(node, slot, 5u) - 1.0)),

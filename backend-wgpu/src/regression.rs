@@ -150,6 +150,7 @@ impl WgpuBackend {
             // μ = 0 (or 1/(2μ) overflowing f32): the threshold limit of the exact step.
             YUpdate::Exact { .. } => (2, 0.0, 0.0),
             YUpdate::Explicit { alpha2, mu } => (1, alpha2, mu),
+            YUpdate::Brier { kappa } => (3, kappa, 0.0),
         };
         let chunks = chunk_count(n) as u32;
         let p = RegressionParams {

@@ -81,8 +81,12 @@ pub(crate) struct SeedUniforms {
     pub pad: f32,
     pub jitter: f32,
     pub one: f32,
+    pub gate_lo2: f32,
+    pub gate_inv_span: f32,
+    pub max_gap: f32,
+    pub pad1: f32,
 }
-const _: () = assert!(core::mem::size_of::<SeedUniforms>() == 64);
+const _: () = assert!(core::mem::size_of::<SeedUniforms>() == 80);
 
 use Access::{Read, ReadWrite};
 
@@ -177,6 +181,10 @@ impl WgpuBackend {
             pad: ctx.pad,
             jitter: ctx.jitter,
             one: 1.0,
+            gate_lo2: ctx.gate_lo2,
+            gate_inv_span: ctx.gate_inv_span,
+            max_gap: ctx.max_gap,
+            pad1: 0.0,
         };
         rec.dispatch(K::SeedSlots, &u, &[&d, &y, &v, &out.buffer, &counts], ns)?;
         rec.submit()

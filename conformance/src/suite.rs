@@ -600,6 +600,8 @@ pub fn update_y<B: AnalysisBackend>(b: &B, cpu: Option<&CpuBackend>) -> SuiteRes
             alpha2: 0.01,
             mu: 5.0,
         },
+        YUpdate::Brier { kappa: 0.5 },
+        YUpdate::Brier { kappa: 1.0 },
     ];
     for c in cases::regression_cases() {
         for step in steps {
@@ -614,6 +616,9 @@ pub fn update_y<B: AnalysisBackend>(b: &B, cpu: Option<&CpuBackend>) -> SuiteRes
                     YUpdate::Explicit { alpha2, mu } => YUpdate::Explicit {
                         alpha2: alpha2 as f64,
                         mu: mu as f64,
+                    },
+                    YUpdate::Brier { kappa } => YUpdate::Brier {
+                        kappa: kappa as f64,
                     },
                 };
                 let f64f = f64s(&c.features);

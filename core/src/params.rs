@@ -3,7 +3,7 @@
 
 use crate::error::CoreError;
 
-/// The named solver schedules of the time–space regression (SPEC §2).
+/// The named solver schedules of the time–space regression (docs/DESIGN.md §3.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SolverKind {
     /// The literal schedule of Algorithm 1: θ by gradient descent (eq. 11, α1), then y by the
@@ -47,6 +47,10 @@ pub enum YStep {
     Explicit,
     /// The exact minimiser `clamp(y' + θ·x / (2μ))` of the quadratic-in-y part.
     Exact,
+    /// The exact minimiser `clamp(y' + κ(h_θ(x) − y'))`, `κ = β/(β + μ)`, of the
+    /// Brier-form y problem `β(y − h_θ(x))² + μ(y − y')²` (the default; see
+    /// [`crate::regression::YUpdate::Brier`]).
+    Brier,
 }
 
 /// How θ is updated for fixed y.
@@ -83,7 +87,20 @@ pub struct SolverConfig {
     pub tol_y: f32,
     /// θ is left unchanged while either soft class holds less than this fraction of pixels.
     pub min_class_fraction: f32,
+    /// θ before the first frame (`[θ1, θ2, θ3, θ4]`, θ4 the intercept's).
+    pub theta_init: [f32; 4],
+    /// Weight `a` of the anchor term `a‖θ − θ_init‖²` added to eq. 9's ridge `r‖θ‖²` (0:
+    /// the paper's objective). The labels of this regression are its own earlier output;
+    /// without an anchor θ drifts to whatever explains that history (measured on the dam
+    /// break: θ3 fell from 2.0 to 0.7 in 50 frames with `r` alone).
+    pub anchor: f32,
 }
+
+/// The calibrated detector the default schedule starts from and is anchored to:
+/// `z = θ1·x1 + θ2·x2 + θ3·x3 − θ4` over the dimensionless features (detail and curvature
+/// in particle diameters, velocity change per frame in units of `√(g·d_p)`). See the
+/// README's "Where whitewater is born" for how it was measured.
+pub const DETECTOR_THETA: [f32; 4] = [0.2, 0.25, 2.0, 6.0];
 
 impl SolverConfig {
     /// The configuration of a named schedule.
@@ -101,6 +118,8 @@ impl SolverConfig {
                 tol_grad: 1e-5,
                 tol_y: 1e-5,
                 min_class_fraction: 0.0,
+                theta_init: [1.0; 4],
+                anchor: 0.0,
             },
             SolverKind::Balanced => Self {
                 y_step: YStep::Exact,
@@ -114,6 +133,8 @@ impl SolverConfig {
                 tol_grad: 1e-5,
                 tol_y: 1e-5,
                 min_class_fraction: 1e-3,
+                theta_init: [1.0; 4],
+                anchor: 0.0,
             },
             SolverKind::Newton => Self {
                 theta_step: ThetaStep::Newton,
@@ -121,6 +142,10 @@ impl SolverConfig {
                 // 0.13 of y against the tight float64 solve, `spindrift report
                 // error-vs-time`); 16 reaches 2e-6 at the same measured cost.
                 max_theta_iters: 16,
+                y_step: YStep::Brier,
+                balanced: false,
+                theta_init: DETECTOR_THETA,
+                anchor: 1.0,
                 ..Self::of(SolverKind::Balanced)
             },
         }
@@ -143,6 +168,8 @@ pub struct AnalysisParams {
     pub alpha1: f32,
     /// y step α2 of eq. 12.
     pub alpha2: f32,
+    /// Weight β of the Brier consistency term of the default y step (`κ = β/(β + μ)`).
+    pub beta: f32,
     /// Weight of the surface term, ω1.
     pub omega1: f32,
     /// Weight of the level term, ω2.
@@ -169,6 +196,7 @@ impl AnalysisParams {
             mu: 5.0,
             alpha1: 0.1,
             alpha2: 0.01,
+            beta: 5.0,
             omega1: 0.7,
             omega2: 0.3,
             solver_kind: kind,
@@ -184,6 +212,7 @@ impl AnalysisParams {
         nonneg("r", self.r)?;
         nonneg("alpha1", self.alpha1)?;
         nonneg("alpha2", self.alpha2)?;
+        nonneg("beta", self.beta)?;
         nonneg("omega1", self.omega1)?;
         nonneg("omega2", self.omega2)?;
         // μ = 0 is allowed: no temporal term (the exact y step is then a hard threshold).
@@ -200,6 +229,15 @@ impl AnalysisParams {
         nonneg("tol_grad", s.tol_grad)?;
         nonneg("tol_y", s.tol_y)?;
         nonneg("min_class_fraction", s.min_class_fraction)?;
+        nonneg("anchor", s.anchor)?;
+        for &t in &s.theta_init {
+            if !t.is_finite() {
+                return Err(CoreError::InvalidParameter {
+                    name: "theta_init",
+                    value: t as f64,
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -271,6 +309,7 @@ impl AnalysisParams {
         "mu",
         "alpha1",
         "alpha2",
+        "beta",
         "omega1",
         "omega2",
         "solver",
@@ -288,6 +327,11 @@ impl AnalysisParams {
         "radius1",
         "radius2",
         "radius3",
+        "theta1",
+        "theta2",
+        "theta3",
+        "theta4",
+        "anchor",
     ];
 
     /// Overrides one parameter by the paper's name (`eps`, `r`, `mu`, `alpha1`, `alpha2`,
@@ -305,6 +349,7 @@ impl AnalysisParams {
             "mu" => next.mu = f()?,
             "alpha1" => next.alpha1 = f()?,
             "alpha2" => next.alpha2 = f()?,
+            "beta" => next.beta = f()?,
             "omega1" => next.omega1 = f()?,
             "omega2" => next.omega2 = f()?,
             "solver" => {
@@ -316,6 +361,7 @@ impl AnalysisParams {
                 next.solver.y_step = match value {
                     "exact" => YStep::Exact,
                     "explicit" => YStep::Explicit,
+                    "brier" => YStep::Brier,
                     _ => return Err(SetError::BadValue),
                 }
             }
@@ -338,6 +384,11 @@ impl AnalysisParams {
             "radius1" => next.radii[0] = u()?,
             "radius2" => next.radii[1] = u()?,
             "radius3" => next.radii[2] = u()?,
+            "theta1" => next.solver.theta_init[0] = f()?,
+            "theta2" => next.solver.theta_init[1] = f()?,
+            "theta3" => next.solver.theta_init[2] = f()?,
+            "theta4" => next.solver.theta_init[3] = f()?,
+            "anchor" => next.solver.anchor = f()?,
             _ => return Err(SetError::UnknownKey),
         }
         next.validate().map_err(|_| SetError::BadValue)?;

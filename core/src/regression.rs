@@ -1,4 +1,4 @@
-//! Logistic time–space regression (paper §4.3, eq. 9–12; SPEC §2).
+//! Logistic time–space regression (paper §4.3, eq. 9–12; docs/DESIGN.md §3.4).
 //!
 //! Per pixel i with features `x = (x1, x2, x3)` the model vector is
 //! `x̂ = (x1, x2, x3, −1)` (the last entry only with the intercept enabled) and the logit
@@ -234,6 +234,15 @@ pub enum YUpdate<T> {
         /// 1 / (2μ).
         inv_two_mu: T,
     },
+    /// The exact minimiser of the Brier-form y problem `β(y − h_θ(x))² + μ(y − y')²`:
+    /// `y = clamp(y' + κ(σ(z) − y'))` with `κ = β/(β + μ)`; holds κ. The criterion is a
+    /// convex combination of the model's probability and the previous frame's value, so
+    /// it follows a recurring splash and cannot run away (the paper's y term is linear in
+    /// y and integrates the logit instead).
+    Brier {
+        /// κ = β/(β + μ) ∈ [0, 1].
+        kappa: T,
+    },
     /// Eq. 12: `y ← clamp(y − α2(−z + 2μ(y − y')))`.
     Explicit {
         /// Step α2.
@@ -266,6 +275,7 @@ pub fn update_y_pixel<T: Real>(
     let z = logit(theta, &model_vector(f, intercept));
     match step {
         YUpdate::Exact { inv_two_mu } => clamp01(y_prev + z * inv_two_mu),
+        YUpdate::Brier { kappa } => clamp01(y_prev + kappa * (sigmoid(z) - y_prev)),
         YUpdate::Explicit { alpha2, mu } => {
             clamp01(explicit_y_step_unclamped(y, y_prev, z, alpha2, mu))
         }
@@ -293,6 +303,21 @@ pub fn objective(
     balanced: bool,
     active: [bool; 4],
 ) -> Objective {
+    objective_anchored(m, theta, (&[0.0; 4], 0.0), r, balanced, active)
+}
+
+/// [`objective`] plus the anchor term `a‖θ − θ₀‖²` (`anchor = (θ₀, a)`), which keeps the
+/// self-labelled regression (its labels are its own earlier output) near a calibrated
+/// detector instead of letting it drift to any θ that explains its own history.
+pub fn objective_anchored(
+    m: &Moments<f64>,
+    theta: &[f64; 4],
+    anchor: (&[f64; 4], f64),
+    r: f64,
+    balanced: bool,
+    active: [bool; 4],
+) -> Objective {
+    let (prior, a) = anchor;
     let count = m.count.max(1.0);
     let scale = if balanced {
         [
@@ -325,6 +350,12 @@ pub fn objective(
             o.cost += r * theta[j] * theta[j];
             o.grad[j] += 2.0 * r * theta[j];
             o.hess[j][j] += 2.0 * r;
+            if a > 0.0 {
+                let d = theta[j] - prior[j];
+                o.cost += a * d * d;
+                o.grad[j] += 2.0 * a * d;
+                o.hess[j][j] += 2.0 * a;
+            }
         } else {
             o.grad[j] = 0.0;
             for k in 0..4 {
@@ -404,6 +435,16 @@ impl Default for RegressionState {
     }
 }
 
+impl RegressionState {
+    /// The state before the first frame of a schedule: θ = its `theta_init`.
+    pub fn new(cfg: &SolverConfig) -> Self {
+        Self {
+            theta: cfg.theta_init.map(|t| t as f64),
+            frames: 0,
+        }
+    }
+}
+
 /// What one frame's solve did.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SolveReport {
@@ -438,7 +479,7 @@ pub trait RegressionKernels {
     fn update_y(&mut self, theta: &[f64; 4], step: YUpdate<f64>) -> Result<f64, Self::Error>;
 }
 
-/// Runs one frame's schedule (Algorithm 1 lines 7–12, with the SPEC §2 fixes selected by
+/// Runs one frame's schedule (Algorithm 1 lines 7–12, with the docs/DESIGN.md §3.4 fixes selected by
 /// `params.solver`). y must hold the previous frame's result on entry (the kernels keep
 /// y' separately); θ is read from and written to `state`.
 pub fn solve<K: RegressionKernels>(
@@ -455,6 +496,16 @@ pub fn solve<K: RegressionKernels>(
         YStep::Exact => YUpdate::Exact {
             inv_two_mu: if mu > 0.0 { 0.5 / mu } else { f64::INFINITY },
         },
+        YStep::Brier => {
+            let beta = params.beta as f64;
+            YUpdate::Brier {
+                kappa: if beta + mu > 0.0 {
+                    beta / (beta + mu)
+                } else {
+                    1.0
+                },
+            }
+        }
         YStep::Explicit => YUpdate::Explicit {
             alpha2: params.alpha2 as f64,
             mu,
@@ -503,7 +554,7 @@ fn y_phase<K: RegressionKernels>(
     rep: &mut SolveReport,
 ) -> Result<(f64, bool), K::Error> {
     let sweeps = match step {
-        YUpdate::Exact { .. } => 1,
+        YUpdate::Exact { .. } | YUpdate::Brier { .. } => 1,
         YUpdate::Explicit { .. } => cfg.max_y_iters.max(1),
     };
     let mut last = 0.0;
@@ -511,7 +562,7 @@ fn y_phase<K: RegressionKernels>(
         let dy = k.update_y(theta, step)?;
         rep.y_sweeps += 1;
         last = if s == 0 { dy } else { last.max(0.0).min(dy) };
-        if matches!(step, YUpdate::Exact { .. }) {
+        if matches!(step, YUpdate::Exact { .. } | YUpdate::Brier { .. }) {
             return Ok((dy, true));
         }
         if dy <= cfg.tol_y as f64 {
@@ -543,6 +594,8 @@ fn theta_phase<K: RegressionKernels>(
     rep: &mut SolveReport,
 ) -> Result<bool, K::Error> {
     let cfg = &params.solver;
+    let prior = cfg.theta_init.map(|t| t as f64);
+    let anchor = (&prior, cfg.anchor as f64);
     let newton = cfg.theta_step == ThetaStep::Newton;
     let mut m = k.moments(theta, newton)?;
     rep.reductions += 1;
@@ -554,13 +607,13 @@ fn theta_phase<K: RegressionKernels>(
         let min_mass = cfg.min_class_fraction as f64 * m.count;
         if m.mass[0] <= min_mass || m.mass[1] <= min_mass {
             rep.theta_held = true;
-            let o = objective(&m, theta, r, false, active);
+            let o = objective_anchored(&m, theta, anchor, r, false, active);
             rep.grad_norm = max_norm(&o.grad);
             rep.cost = o.cost;
             return Ok(true);
         }
     }
-    let mut o = objective(&m, theta, r, cfg.balanced, active);
+    let mut o = objective_anchored(&m, theta, anchor, r, cfg.balanced, active);
     for _ in 0..cfg.max_theta_iters {
         rep.grad_norm = max_norm(&o.grad);
         rep.cost = o.cost;
@@ -582,7 +635,7 @@ fn theta_phase<K: RegressionKernels>(
                 ];
                 let mt = k.moments(&trial, true)?;
                 rep.reductions += 1;
-                let ot = objective(&mt, &trial, r, cfg.balanced, active);
+                let ot = objective_anchored(&mt, &trial, anchor, r, cfg.balanced, active);
                 // Armijo: sufficient decrease (a backtracked Newton step never diverges).
                 // Near the minimum the decrease drops below the rounding of E itself (a
                 // float32 sum: ~1e-7 relative);
@@ -610,7 +663,7 @@ fn theta_phase<K: RegressionKernels>(
             }
             m = k.moments(theta, false)?;
             rep.reductions += 1;
-            o = objective(&m, theta, r, cfg.balanced, active);
+            o = objective_anchored(&m, theta, anchor, r, cfg.balanced, active);
         }
     }
     let _ = m;

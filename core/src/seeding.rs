@@ -1,4 +1,4 @@
-//! Seeding of diffuse particles at the projected-grid nodes (paper §5.1, §6.4; SPEC §2):
+//! Seeding of diffuse particles at the projected-grid nodes (paper §5.1, §6.4; docs/DESIGN.md §4.1):
 //! the per-node, per-slot math every backend evaluates identically.
 //!
 //! ## The emission law
@@ -10,14 +10,20 @@
 //! layer still has the thickness of a particle), evaluates `y_All(d_k)` by
 //! [`crate::level::interpolate_column`], and is accepted with probability
 //!
-//! `p_k = min(1, rate · e_c · ρ(y_All(d_k)) · (dt/τ) / n_seed)`
+//! `p_k = min(1, rate · e_c · ρ(y_All(d_k)) · κ(v_f(d_k)) · (dt/τ) / n_seed)`
+//!
+//! (0 where `d_k` lies more than `max_gap` below the layer above it: a gap wider than the
+//! peel thickness is air), with `κ` the kinetic gate ([`kinetic_gate`]): linear in the fluid's kinetic energy
+//! `|v_f|²` between `speed_min` and `speed_max` (in units of `√(|g|·d_p)`, defaults 2 and
+//! 4), so water at rest or barely moving emits nothing, whatever its sampling pattern
+//! makes the image features read (Ihmsen et al. 2012 gate their potentials the same way).
 //!
 //! where `rate` is the emission rate per node per unit τ at full criterion and `e_c` the
 //! emission scale of the class `c` the seed has at birth. One uniform `u_k` decides:
 //! accepted iff `u_k < p_k`. Hence at most `n_seed` seeds per node per step, and the
 //! expected number of class-c seeds of a node in one step is
 //!
-//! `E = rate · e_c · (dt/τ) · ⟨ρ⟩_column`   (⟨·⟩: mean along the column).
+//! `E = rate · e_c · (dt/τ) · ⟨ρ·κ⟩_column`   (⟨·⟩: mean along the column).
 //!
 //! **Step invariance.** E is proportional to dt, so over a fixed simulated time T the
 //! expected amount is `rate · e_c · ⟨ρ⟩ · T/τ` for any step size — as long as no `p_k`
@@ -69,6 +75,19 @@ pub fn speed_scale(particle_diameter: f32, g: f32) -> f32 {
 #[inline]
 pub fn emission_ramp(y: f32, y_min: f32) -> f32 {
     clamp01((y - y_min) / (1.0 - y_min))
+}
+
+/// The kinetic gate of a slot (after Ihmsen et al. 2012's kinetic-energy factor): linear
+/// in the fluid's kinetic energy `|v_f|²` from 0 at `lo2` to 1 at `lo2 + 1/inv_span`;
+/// `inv_span = 0` means no gate (1). Water at rest — whatever its sampling pattern reads
+/// as — emits nothing, and a slow free surface (a column starting to fall) neither.
+#[inline]
+pub fn kinetic_gate(v: Vec3, lo2: f32, inv_span: f32) -> f32 {
+    if !(inv_span > 0.0) {
+        return 1.0;
+    }
+    let v2 = v.x * v.x + v.y * v.y + v.z * v.z;
+    clamp01((v2 - lo2) * inv_span)
 }
 
 /// Which draw of a slot a counter index names: `index = slot·SLOT_STRIDE + k`.
@@ -158,18 +177,30 @@ pub struct SeedParams {
     pub column_pad: f32,
     /// Half-width of the v_random cube, in units of `√(|g|·d_p)`.
     pub jitter: f32,
+    /// The kinetic gate ([`kinetic_gate`]): below this fluid speed, in units of
+    /// `√(|g|·d_p)`, a slot emits nothing.
+    pub speed_min: f32,
+    /// At and above this speed (same units) the gate is open; 0 turns the gate off.
+    pub speed_max: f32,
+    /// Air between layers: a slot whose depth lies more than this many particle diameters
+    /// below the layer above it emits nothing (a gap larger than the peel thickness λ is
+    /// air, not liquid). The default 4 is λ = 3 d_p with one d_p to spare.
+    pub max_gap: f32,
 }
 
 impl Default for SeedParams {
     fn default() -> Self {
         Self {
             n_seed: 4,
-            rate: 2.0,
+            rate: 3.0,
             y_min: 0.1,
             emission_scale: [1.0; 3],
             lifetime_scale: [10.0; 3],
             column_pad: 0.5,
             jitter: 0.25,
+            speed_min: 2.0,
+            speed_max: 4.0,
+            max_gap: 4.0,
         }
     }
 }
@@ -181,6 +212,15 @@ impl SeedParams {
         nonneg("rate", self.rate)?;
         nonneg("column_pad", self.column_pad)?;
         nonneg("jitter", self.jitter)?;
+        nonneg("speed_min", self.speed_min)?;
+        nonneg("speed_max", self.speed_max)?;
+        nonneg("max_gap", self.max_gap)?;
+        if self.speed_max > 0.0 && self.speed_max <= self.speed_min {
+            return Err(CoreError::InvalidParameter {
+                name: "speed_max",
+                value: self.speed_max as f64,
+            });
+        }
         for &e in &self.emission_scale {
             nonneg("emission_scale", e)?;
         }
@@ -239,6 +279,12 @@ pub struct SeedContext {
     pub pad: f32,
     /// `jitter·√(|g|·d_p)`, world units per second.
     pub jitter: f32,
+    /// `(speed_min·√(|g|·d_p))²`, (m/s)².
+    pub gate_lo2: f32,
+    /// `1/((speed_max² − speed_min²)·|g|·d_p)`, or 0 without a gate.
+    pub gate_inv_span: f32,
+    /// `max_gap·d_p`, world units.
+    pub max_gap: f32,
 }
 
 impl SeedContext {
@@ -292,6 +338,14 @@ impl SeedContext {
             lifetime_per_speed: [l[0] / g, l[1] / g, l[2] / g],
             pad: params.column_pad * particle_diameter,
             jitter: params.jitter * speed_scale(particle_diameter, g),
+            gate_lo2: params.speed_min * params.speed_min * (g * particle_diameter),
+            gate_inv_span: if params.speed_max > 0.0 {
+                1.0 / ((params.speed_max * params.speed_max - params.speed_min * params.speed_min)
+                    * (g * particle_diameter))
+            } else {
+                0.0
+            },
+            max_gap: params.max_gap * particle_diameter,
         })
     }
 }
@@ -477,7 +531,15 @@ pub fn seed_slot(
     let top = col.depth[0];
     let bottom = col.depth[col.layers - 1] + ctx.pad;
     let d = top + (bottom - top) * r(draw::DEPTH);
-    let p = ctx.p_unit * emission_ramp(col.y_at(d), ctx.y_min);
+    let v_f = col.velocity_at(d);
+    let above = col.lerp_weights(d).0;
+    let p = if d - col.depth[above] > ctx.max_gap {
+        0.0 // in the air between two layers
+    } else {
+        ctx.p_unit
+            * emission_ramp(col.y_at(d), ctx.y_min)
+            * kinetic_gate(v_f, ctx.gate_lo2, ctx.gate_inv_span)
+    };
     let pm = p * ctx.max_emission_scale;
     let saturated = pm >= 1.0;
     if pm.is_nan() || u >= pm {
@@ -491,7 +553,6 @@ pub fn seed_slot(
         ctx.grid.camera_y - d,
         ctx.grid.origin_z + (j + r(draw::FOOT_Z)) * s,
     );
-    let v_f = col.velocity_at(d);
     let jit = |k| ctx.jitter * (2.0 * r(draw::JITTER + k) - 1.0);
     let velocity = v_f + Vec3::new(jit(0), jit(1), jit(2)); // v_dp = v_f + v_random (§5.1)
     (
@@ -585,6 +646,86 @@ mod tests {
     }
 
     #[test]
+    fn kinetic_gate_is_linear_in_kinetic_energy_and_closed_at_rest() {
+        let p = SeedParams::default();
+        let (dp, g) = (0.01f32, 9.81f32);
+        let ctx = SeedContext::new(&p, &grid(2, 2), dp, g, 0, 0, 0.01).unwrap();
+        let vs = speed_scale(dp, g);
+        let gate = |v: f32| kinetic_gate(Vec3::new(v, 0.0, 0.0), ctx.gate_lo2, ctx.gate_inv_span);
+        assert_eq!(gate(0.0), 0.0);
+        assert_eq!(gate(p.speed_min * vs * 0.999), 0.0);
+        assert_eq!(gate(p.speed_max * vs * 1.001), 1.0);
+        assert_eq!(gate(1e30), 1.0);
+        assert_eq!(gate(f32::NAN), 0.0);
+        // Halfway in v² between the two speeds: one half.
+        let (lo, hi) = (p.speed_min * vs, p.speed_max * vs);
+        let mid = ((lo * lo + hi * hi) / 2.0).sqrt();
+        assert!((gate(mid) - 0.5).abs() < 1e-4, "{}", gate(mid));
+        // The direction does not matter; speed_max = 0 turns the gate off.
+        let v = Vec3::new(0.3, -0.4, 0.0) * (mid / 0.5);
+        assert!((kinetic_gate(v, ctx.gate_lo2, ctx.gate_inv_span) - 0.5).abs() < 1e-4);
+        let off = SeedParams {
+            speed_max: 0.0,
+            ..p
+        };
+        let c = SeedContext::new(&off, &grid(2, 2), dp, g, 0, 0, 0.01).unwrap();
+        assert_eq!(kinetic_gate(Vec3::ZERO, c.gate_lo2, c.gate_inv_span), 1.0);
+        let bad = SeedParams {
+            speed_min: 2.0,
+            speed_max: 1.0,
+            ..p
+        };
+        assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn nothing_is_seeded_in_the_air_between_two_layers() {
+        // Layer 0 a droplet 0.4 m above the water of layer 1: with d_p = 0.01, only the
+        // 4 d_p below each layer (and the pad below the last) emit.
+        let p = SeedParams {
+            rate: 1.0e6,
+            speed_max: 0.0,
+            ..SeedParams::default()
+        };
+        let ctx = SeedContext::new(&p, &grid(4, 4), 0.01, 9.81, 1, 0, 0.01).unwrap();
+        let c = column(&[0.1, 0.5], &[1.0, 1.0]);
+        let (mut near, mut far) = (0, 0);
+        for slot in 0..2000 {
+            if let (Some(cand), _) = seed_slot(&ctx, 5, &c, slot) {
+                let d = ctx.grid.camera_y - cand.position.y;
+                let ok = (0.1..=0.1 + 0.04 + 1e-6).contains(&d) || d >= 0.5 - 1e-6;
+                assert!(ok, "seed at depth {d} in the gap");
+                if d < 0.2 {
+                    near += 1
+                } else {
+                    far += 1
+                }
+            }
+        }
+        // Slots draw depths uniformly over [0.1, 0.505]: ≈ 0.04/0.405 near the droplet and
+        // 0.005/0.405 below the water's top: both present, nothing in between.
+        assert!(near > 100 && far > 5, "{near} {far}");
+    }
+
+    #[test]
+    fn water_at_rest_never_seeds_at_full_criterion() {
+        let p = SeedParams {
+            rate: 1.0e6,
+            max_gap: 1e6,
+            ..SeedParams::default()
+        };
+        let ctx = SeedContext::new(&p, &grid(4, 4), 0.01, 9.81, 1, 0, 0.01).unwrap();
+        let mut c = column(&[0.1, 0.2], &[1.0, 1.0]);
+        c.velocity = [Vec3::ZERO; MAX_LAYERS];
+        for slot in 0..1000 {
+            assert_eq!(seed_slot(&ctx, 5, &c, slot).0, None);
+        }
+        // The same column moving at 3 √(g·d_p) seeds in every slot.
+        c.velocity = [Vec3::new(1.0, 0.0, 0.0); MAX_LAYERS];
+        assert!((0..100).all(|s| seed_slot(&ctx, 5, &c, s).0.is_some()));
+    }
+
+    #[test]
     fn zero_criterion_never_seeds() {
         let p = SeedParams {
             rate: 1.0e6, // every slot would saturate if the criterion were positive
@@ -601,6 +742,8 @@ mod tests {
     fn candidate_lies_in_the_footprint_and_the_column() {
         let p = SeedParams {
             rate: 1.0e6,
+            speed_max: 0.0, // no kinetic gate and no air gap: every slot saturates
+            max_gap: 1e6,
             ..SeedParams::default()
         };
         let g = grid(4, 3);

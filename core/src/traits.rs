@@ -202,6 +202,9 @@ impl<B: Regression> RegressionKernels for BoundKernels<'_, B> {
             YUpdate::Exact { inv_two_mu } => YUpdate::Exact {
                 inv_two_mu: inv_two_mu as f32,
             },
+            YUpdate::Brier { kappa } => YUpdate::Brier {
+                kappa: kappa as f32,
+            },
             YUpdate::Explicit { alpha2, mu } => YUpdate::Explicit {
                 alpha2: alpha2 as f32,
                 mu: mu as f32,

@@ -39,7 +39,7 @@
 //!   most three frames are in memory at once.
 //!
 //! ## Settings
-//! The pixel size is `--pixel-size` (default: one pixel per particle diameter, SPEC §1).
+//! The pixel size is `--pixel-size` (default: one pixel per particle diameter, docs/DESIGN.md §7).
 //! `--set section.key=VALUE` takes the keys of a scene file (README, "The command line"):
 //! `analysis.*` (`layers`, default 1; `lambda`, default 3; `v_ref` and the paper's names),
 //! `capture.kernel_radius`, `diffuse.*` plus `diffuse.bulk_count`, `output.*` (`ply`,
@@ -572,6 +572,7 @@ struct EnhanceStats {
     fluid_particles: usize,
     diffuse: DiffuseCounts,
     dropped_seeds: u64,
+    born: DiffuseCounts,
     diffuse_backend: Option<&'static str>,
     max_speed: f32,
     front_x: Option<f32>,
@@ -921,6 +922,7 @@ where
             fluid_particles: pos.len(),
             diffuse: r.diffuse,
             dropped_seeds: r.dropped_seeds,
+            born: r.born,
             diffuse_backend: r.diffuse_backend,
             max_speed,
             front_x,

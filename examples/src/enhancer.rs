@@ -103,6 +103,8 @@ pub struct Enhanced {
     pub diffuse: DiffuseCounts,
     /// Seeds dropped in the frame because the pool was full.
     pub dropped_seeds: u64,
+    /// Seeds born in the frame, per class at birth.
+    pub born: DiffuseCounts,
     /// Where the diffuse stage ran ([`DiffuseStage::backend_name`]; None while it is off).
     pub diffuse_backend: Option<&'static str>,
     /// Stage timings.
@@ -280,8 +282,28 @@ pub struct DiffuseFrameStats {
     pub counts: ClassCounts,
     /// Seeds dropped because the pool was full, summed over the substeps.
     pub dropped_seeds: u64,
+    /// Seeds born per class at birth, summed over the substeps.
+    pub born: ClassCounts,
     /// Diffuse substeps run.
     pub steps: u32,
+}
+
+fn add_counts(a: ClassCounts, b: ClassCounts) -> ClassCounts {
+    ClassCounts {
+        spray: a.spray + b.spray,
+        foam: a.foam + b.foam,
+        bubble: a.bubble + b.bubble,
+    }
+}
+
+impl From<ClassCounts> for DiffuseCounts {
+    fn from(c: ClassCounts) -> Self {
+        Self {
+            spray: c.spray as u64,
+            foam: c.foam as u64,
+            bubble: c.bubble as u64,
+        }
+    }
 }
 
 /// The substeps of a frame: as many as keep each no longer than `max_dt` (the emission
@@ -322,6 +344,7 @@ impl<B> DiffuseStage<B> for DiffuseSystem {
                 collider: f.solids.unwrap_or(&NoSolids),
             })?;
             out.dropped_seeds += r.dropped_seeds as u64;
+            out.born = add_counts(out.born, r.seeded_per_class);
             out.counts = r.counts;
         }
         Ok(out)
@@ -388,6 +411,7 @@ impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
         for _ in 0..n {
             let r = self.sys.step(g, dt, f.solids)?;
             out.dropped_seeds += r.dropped_seeds as u64;
+            out.born = add_counts(out.born, r.seeded_per_class);
         }
         out.counts = spindrift_cpu::diffuse::count_classes(self.sys.read_back(g)?);
         Ok(out)
@@ -547,6 +571,7 @@ where
         // Diffuse materials (paper §5): seeded from y_All, classified, advected. The frame
         // is split into diffuse steps short enough for the emission to stay linear in dt.
         let (mut counts, mut dropped) = (DiffuseCounts::default(), 0u64);
+        let mut born = DiffuseCounts::default();
         if let Some(sys) = self.diffuse.as_mut() {
             let clock = Instant::now();
             let views: Vec<LayerView<'_>> = layers
@@ -571,11 +596,8 @@ where
                 )
                 .map_err(|e| anyhow!("frame {}: diffuse: {e}", self.frame))?;
             dropped = r.dropped_seeds;
-            counts = DiffuseCounts {
-                spray: r.counts.spray as u64,
-                foam: r.counts.foam as u64,
-                bubble: r.counts.bubble as u64,
-            };
+            counts = r.counts.into();
+            born = r.born.into();
             t.dp = ms(clock);
             t.dpp = if multi { t.dp } else { 0.0 };
         }
@@ -585,6 +607,7 @@ where
             y,
             diffuse: counts,
             dropped_seeds: dropped,
+            born,
             diffuse_backend: self.diffuse_backend(),
             times: t,
         })

@@ -1,4 +1,4 @@
-//! `spindrift`: the command-line tool (SPEC §5). Every subcommand has `--help`; errors go
+//! `spindrift`: the command-line tool (docs/DESIGN.md §6). Every subcommand has `--help`; errors go
 //! to stderr as one line with a non-zero exit, and no output file is left half-written
 //! (outputs are written to a temporary name and renamed into place).
 

@@ -1,4 +1,4 @@
-//! `spindrift run SCENE.toml|PRESET`: simulates a scene (SPEC §1 and §5).
+//! `spindrift run SCENE.toml|PRESET`: simulates a scene (docs/DESIGN.md §1 and §6).
 //!
 //! Per frame: the FLIP update (CFL substeps), then the [`Enhancer`] over the solver's
 //! particles: depth capture of #D layers with peeling between them, the analysis through
@@ -77,6 +77,8 @@ pub struct FrameStats {
     pub diffuse: DiffuseCounts,
     /// Seeds dropped because the diffuse pool was full.
     pub dropped_seeds: u64,
+    /// Diffuse particles born in the frame, per class at birth.
+    pub born: DiffuseCounts,
     /// Where the diffuse stage ran: "cpu" or "wgpu" (null: diffuse off).
     pub diffuse_backend: Option<&'static str>,
     /// Largest fluid particle speed (m/s).
@@ -279,6 +281,7 @@ where
             fluid_particles: self.solver.particle_count(),
             diffuse: e.diffuse,
             dropped_seeds: e.dropped_seeds,
+            born: e.born,
             diffuse_backend: e.diffuse_backend,
             max_speed: self.solver.max_speed(),
             front_x,

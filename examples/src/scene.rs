@@ -1,4 +1,4 @@
-//! Scene files (TOML) and the presets of SPEC §3, and `spindrift presets`.
+//! Scene files (TOML) and the presets of docs/DESIGN.md §5, and `spindrift presets`.
 //!
 //! A scene is parsed into a [`toml::Table`], `--set section.key=VALUE` overrides are
 //! applied to that table (VALUE in TOML syntax; a bare word that is not TOML is taken as a
@@ -48,7 +48,7 @@ use spindrift_cpu::flip::{
 };
 use std::path::Path;
 
-/// The presets (SPEC §3): name and TOML.
+/// The presets (docs/DESIGN.md §5): name and TOML.
 pub const PRESETS: [(&str, &str); 4] = [
     ("dam-break", include_str!("../presets/dam-break.toml")),
     ("interaction", include_str!("../presets/interaction.toml")),
@@ -292,6 +292,12 @@ pub struct DiffuseDef {
     pub drag: String,
     /// c_d (per τ) for "exact", k_d for "per-step".
     pub drag_coefficient: f32,
+    /// Kinetic gate: no emission below this fluid speed, in units of √(g·d_p).
+    pub speed_min: f32,
+    /// Kinetic gate fully open at this speed (units of √(g·d_p)); 0: no gate.
+    pub speed_max: f32,
+    /// No emission in gaps between layers wider than this (particle diameters).
+    pub max_gap: f32,
 }
 
 impl DiffuseDef {
@@ -311,6 +317,9 @@ impl DiffuseDef {
         c.seeding.y_min = self.y_min;
         c.seeding.emission_scale = self.emission;
         c.seeding.lifetime_scale = self.lifetime;
+        c.seeding.speed_min = self.speed_min;
+        c.seeding.speed_max = self.speed_max;
+        c.seeding.max_gap = self.max_gap;
         c.drag = match self.drag.as_str() {
             "exact" => DragModel::Rate {
                 c_d: self.drag_coefficient,
@@ -337,6 +346,9 @@ impl Default for DiffuseDef {
             buoyancy: c.k_b,
             drag: "exact".into(),
             drag_coefficient: 0.5,
+            speed_min: c.seeding.speed_min,
+            speed_max: c.seeding.speed_max,
+            max_gap: c.seeding.max_gap,
         }
     }
 }

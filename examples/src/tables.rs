@@ -184,10 +184,34 @@ fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs) -> Result<Tab
     }
 }
 
-const HEADER: [&str; 14] = [
-    "scene", "#FP", "GR", "#DPM", "DBR", "FLIP", "AN", "DP", "Other", "#D", "λ/d_p", "AND", "ANL",
+const HEADER: [&str; 15] = [
+    "scene",
+    "#FP",
+    "GR",
+    "#DPM",
+    "paper #DPM",
+    "DBR",
+    "FLIP",
+    "AN",
+    "DP",
+    "Other",
+    "#D",
+    "λ/d_p",
+    "AND",
+    "ANL",
     "DPP",
 ];
+
+/// The paper's #DPM (Table 1; its #DPM and DBR cells are printed swapped) for a preset.
+pub fn paper_dpm(scene: &str) -> Option<u64> {
+    match scene {
+        "dam-break" => Some(108_200),
+        "interaction" => Some(49_600),
+        "pouring" => Some(38_700),
+        "waterfall" => Some(40_800),
+        _ => None,
+    }
+}
 
 fn cells(r: &TableRow) -> Vec<String> {
     let o = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.2}"));
@@ -196,6 +220,7 @@ fn cells(r: &TableRow) -> Vec<String> {
         format!("{:.1}k", r.fp as f64 / 1e3),
         format!("{}×{}×{}", r.grid[0], r.grid[1], r.grid[2]),
         r.dpm.to_string(),
+        paper_dpm(&r.scene).map_or("–".to_string(), |v| format!("{:.1}k", v as f64 / 1e3)),
         format!("{}×{}", r.dbr.0, r.dbr.1),
         format!("{:.1}", r.flip),
         format!("{:.2}", r.an),

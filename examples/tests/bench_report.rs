@@ -42,8 +42,21 @@ fn table1_reports_every_stage_the_scene_runs() {
     assert_eq!(
         head,
         [
-            "scene", "#FP", "GR", "#DPM", "DBR", "FLIP", "AN", "DP", "Other", "#D", "λ/d_p", "AND",
-            "ANL", "DPP"
+            "scene",
+            "#FP",
+            "GR",
+            "#DPM",
+            "paper #DPM",
+            "DBR",
+            "FLIP",
+            "AN",
+            "DP",
+            "Other",
+            "#D",
+            "λ/d_p",
+            "AND",
+            "ANL",
+            "DPP"
         ]
     );
     assert_eq!(row.len(), head.len());
@@ -52,6 +65,7 @@ fn table1_reports_every_stage_the_scene_runs() {
     assert_eq!(col("GR"), "24×16×12");
     assert_eq!(col("DBR"), "72×36");
     assert_eq!(col("#D"), "4");
+    assert_eq!(col("paper #DPM"), "108.2k");
     assert_eq!(col("λ/d_p"), "3.0");
     // #D = 4 with whitewater: every stage ran and took time.
     for stage in ["FLIP", "AN", "DP", "AND", "ANL", "DPP"] {

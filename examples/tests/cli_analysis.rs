@@ -1,4 +1,4 @@
-//! `spindrift filter` and `spindrift analyze` as a user runs them (SPEC §5).
+//! `spindrift filter` and `spindrift analyze` as a user runs them (docs/DESIGN.md §6.1).
 
 use ndarray::{Array2, Array3, ArrayD};
 use ndarray_npy::{read_npy, write_npy};

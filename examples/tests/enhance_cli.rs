@@ -18,15 +18,13 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// The reduced dam break of `run_diffuse.rs` (24×16×12 cells, μ = 1), 40 frames, writing
-/// fluid PLY.
-const RUN: [&str; 12] = [
+/// The reduced dam break of `run_diffuse.rs` (48×32×24 cells, default analysis), 45
+/// frames (the wave hits the far wall at frame 27), writing fluid PLY.
+const RUN: [&str; 10] = [
     "--frames",
-    "40",
+    "45",
     "--set",
-    "domain.cells=[24, 16, 12]",
-    "--set",
-    "analysis.mu=1",
+    "domain.cells=[48, 32, 24]",
     "--set",
     "output.preview=false",
     "--set",
@@ -35,9 +33,9 @@ const RUN: [&str; 12] = [
     "1",
 ];
 
-/// d_p and the pixel of that scene: dx = 1.5/24, d_p = (6/π·dx³/8)^⅓, pixel dx/3.
+/// d_p and the pixel of that scene: dx = 1.5/48, d_p = (6/π·dx³/8)^⅓, pixel dx/3.
 fn scene_scales() -> (String, String) {
-    let dx = 1.5f64 / 24.0;
+    let dx = 1.5f64 / 48.0;
     let dp = (6.0 / std::f64::consts::PI * dx * dx * dx / 8.0).cbrt();
     (format!("{dp:.17}"), format!("{:.17}", dx / 3.0))
 }
@@ -71,8 +69,6 @@ fn enhance_reproduces_run_from_its_fluid_files() {
         "--set",
         "analysis.layers=4",
         "--set",
-        "analysis.mu=1",
-        "--set",
         "output.preview=false",
         "--set",
         "output.heatmap_every=0",
@@ -91,8 +87,8 @@ fn enhance_reproduces_run_from_its_fluid_files() {
     b.extend_from_slice(&["--set", "diffuse.bulk_count=216"]);
     ok(&b);
     let (sr, se) = (stats(&run), stats(&same));
-    assert_eq!(sr.len(), 40);
-    assert_eq!(se.len(), 40);
+    assert_eq!(sr.len(), 45);
+    assert_eq!(se.len(), 45);
     let mut total = 0;
     for (r, e) in sr.iter().zip(&se) {
         assert_eq!(class_counts(r), class_counts(e), "frame {}", r["frame"]);
@@ -105,7 +101,7 @@ fn enhance_reproduces_run_from_its_fluid_files() {
         "the dam break must make whitewater to compare: {total}"
     );
     let (dr, de) = (files(&run, "diffuse_"), files(&same, "diffuse_"));
-    assert_eq!(dr.len(), 40);
+    assert_eq!(dr.len(), 45);
     for (a, b) in dr.iter().zip(&de) {
         assert_eq!(
             std::fs::read(a).unwrap(),
@@ -129,7 +125,7 @@ fn enhance_reproduces_run_from_its_fluid_files() {
         (0..3).map(|k| sum(&sd, k)).sum(),
     );
     eprintln!(
-        "enhance vs run, summed over 40 frames: exact settings {total} = {total}; defaults {td} vs {tr} ({:+.1}%); per class run {:?} default {:?}",
+        "enhance vs run, summed over 45 frames: exact settings {total} = {total}; defaults {td} vs {tr} ({:+.1}%); per class run {:?} default {:?}",
         100.0 * (td as f64 / tr as f64 - 1.0),
         (0..3).map(|k| sum(&sr, k)).collect::<Vec<_>>(),
         (0..3).map(|k| sum(&sd, k)).collect::<Vec<_>>()

@@ -75,7 +75,7 @@ use std::time::Instant;
 pub struct DiffuseConfig {
     /// Seed of the counter-based random numbers (0).
     pub seed: u32,
-    /// Emission: `n_seed` (4), rate per τ (2), `y_min` (0.1), per-class emission and
+    /// Emission: `n_seed` (4), rate per τ (3), `y_min` (0.1), per-class emission and
     /// lifetime scales (1; 10), column pad (0.5 d_p), v_random (0.25 √(|g|·d_p)).
     pub seeding: SeedParams,
     /// Extra pool room beyond one full step of seeds (the paper's `n_max`) (200 000).
