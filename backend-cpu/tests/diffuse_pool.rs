@@ -17,7 +17,8 @@ fn saturating_config(n_seed: u32, n_max: usize) -> DiffuseConfig {
         seed: 3,
         seeding: SeedParams {
             n_seed,
-            rate: 1.0e6, // every slot of every emitting node accepts
+            rate: 1.0e6,    // every slot of every emitting node accepts
+            speed_max: 0.0, // pool mechanics: no kinetic gate
             ..SeedParams::default()
         },
         n_max,
@@ -129,6 +130,7 @@ fn scripted_run(threads: usize, seed: u32) -> Vec<Vec<[u32; 8]>> {
             n_max: 3000,
             seeding: SeedParams {
                 rate: 6.0,
+                speed_max: 0.0, // pool mechanics: no kinetic gate
                 ..SeedParams::default()
             },
             ..DiffuseConfig::default()
@@ -188,6 +190,7 @@ fn trait_path_matches_the_system_path() {
         seed: 9,
         seeding: SeedParams {
             rate: 8.0,
+            speed_max: 0.0, // pool mechanics: no kinetic gate
             ..SeedParams::default()
         },
         ..DiffuseConfig::default()

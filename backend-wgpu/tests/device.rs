@@ -222,7 +222,11 @@ fn seed_slots_draw_the_cores_numbers_and_check_their_inputs() {
         pixel_size: 0.01,
         camera_y: 1.0,
     };
-    let params = SeedParams::default();
+    // No kinetic gate: the slots' bookkeeping, not the emission law, is under test.
+    let params = SeedParams {
+        speed_max: 0.0,
+        ..SeedParams::default()
+    };
     let mut ctx = SeedContext::new(&params, &grid, 0.01, 9.81, 7, 2, 0.01).unwrap();
     ctx.p_unit = 2.0; // every slot over fluid with y = 1 saturates
     let up = |v: &[f32]| {

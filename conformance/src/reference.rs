@@ -168,8 +168,8 @@ impl Analysis {
                     y1_prev: vec![0.0; n],
                     y2_prev: vec![0.0; n],
                     prev_vel: None,
-                    s1: RegressionState::default(),
-                    s2: RegressionState::default(),
+                    s1: RegressionState::new(&params.solver),
+                    s2: RegressionState::new(&params.solver),
                 })
                 .collect(),
         }

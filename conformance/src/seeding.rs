@@ -17,7 +17,7 @@ use spindrift_core::image::is_fluid;
 use spindrift_core::level::MAX_LAYERS;
 use spindrift_core::rng::uniform;
 use spindrift_core::seeding::{
-    column_may_emit, draw, emission_ramp, seed_slot, slot_counter, Column, LayerView,
+    column_may_emit, draw, seed_slot, slot_counter, slot_probability, Column, LayerView,
     ProjectedGrid, SeedContext, SeedParams,
 };
 use spindrift_core::{Dims, EMPTY};
@@ -249,7 +249,7 @@ pub fn host_slots(c: &SeedCase) -> Vec<SlotRecord> {
             let top = col.depth[0];
             let bottom = col.depth[col.layers - 1] + ctx.pad;
             let d = top + (bottom - top) * r(draw::DEPTH);
-            let p = ctx.p_unit * emission_ramp(col.y_at(d), ctx.y_min);
+            let p = slot_probability(ctx, &col, d);
             let rec = &mut out[node * ctx.n_seed as usize + slot as usize];
             rec.drawn = true;
             rec.u = r(draw::ACCEPT);
@@ -323,17 +323,41 @@ pub fn reference_slot(c: &SeedCase, node: usize, slot: u32) -> Option<Slot64> {
     let y_min = ctx.y_min as f64;
     let rho = ((y - y_min) / (1.0 - y_min)).clamp(0.0, 1.0);
     let pu = ctx.p_unit as f64 * ctx.max_emission_scale as f64;
-    let threshold = pu * rho;
-    // Float32 error: a few roundings on p, on y's parts, and the error of d (u·|d|) times
-    // the interpolation's slope; divided by the ramp's 1 − y_min.
-    let dy = (ys[b] - ys[a]).abs() * slope * span_mag;
-    let band = 8.0 * U32 * (threshold + pu * (1.0 + y.abs() + y_min + dy) / (1.0 - y_min));
-    let w = ctx.grid.dims.width as usize;
-    let s = ctx.grid.pixel_size as f64;
-    let (i, j) = ((node % w) as f64, (node / w) as f64);
     let va = col.velocity[a].to_array().map(|x| x as f64);
     let vb = col.velocity[b].to_array().map(|x| x as f64);
     let vf: [f64; 3] = std::array::from_fn(|k| va[k] + (vb[k] - va[k]) * t);
+    // The kinetic gate, linear in |v_f|², and the air-gap rule (core::seeding::seed_slot).
+    let (lo2, inv) = (ctx.gate_lo2 as f64, ctx.gate_inv_span as f64);
+    let v2: f64 = vf.iter().map(|v| v * v).sum();
+    let kappa = if inv > 0.0 {
+        ((v2 - lo2) * inv).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let gap = d - dep[a];
+    let gmax = ctx.max_gap as f64;
+    let gap_round = 8.0 * U32 * (d.abs() + dep[a].abs() + gmax);
+    let in_air = gap > gmax;
+    let threshold = if in_air { 0.0 } else { pu * rho * kappa };
+    // Float32 error: a few roundings on p, on y's parts, and the error of d (u·|d|) times
+    // the interpolation's slope; divided by the ramp's 1 − y_min; the gate's roundings on
+    // |v|² (and v's own interpolation); the whole p where d is within rounding of the gap.
+    let dy = (ys[b] - ys[a]).abs() * slope * span_mag;
+    let vmag: f64 = (0..3).map(|k| va[k].abs() + vb[k].abs()).sum();
+    let gate_band = if inv > 0.0 {
+        (vmag * vmag + lo2) * inv
+    } else {
+        0.0
+    };
+    let mut band = 8.0
+        * U32
+        * (threshold + pu * (1.0 + y.abs() + y_min + dy) / (1.0 - y_min) + pu * rho * gate_band);
+    if (gap - gmax).abs() <= gap_round {
+        band = band.max(pu);
+    }
+    let w = ctx.grid.dims.width as usize;
+    let s = ctx.grid.pixel_size as f64;
+    let (i, j) = ((node % w) as f64, (node / w) as f64);
     let jit = ctx.jitter as f64;
     let vj: [f64; 3] =
         std::array::from_fn(|k| vf[k] + jit * (2.0 * r(draw::JITTER + k as u32) - 1.0));

@@ -187,6 +187,11 @@ impl Default for AnalysisParams {
 }
 
 impl AnalysisParams {
+    /// The most (θ, y) alternations per frame [`Self::validate`] accepts.
+    pub const MAX_OUTER: u32 = 64;
+    /// The most θ or y iterations per alternation [`Self::validate`] accepts.
+    pub const MAX_INNER_ITERS: u32 = 10_000;
+
     /// Paper defaults with the given schedule.
     pub fn with_solver(kind: SolverKind) -> Self {
         Self {
@@ -230,6 +235,19 @@ impl AnalysisParams {
         nonneg("tol_y", s.tol_y)?;
         nonneg("min_class_fraction", s.min_class_fraction)?;
         nonneg("anchor", s.anchor)?;
+        // Iteration caps: a frame's solve is bounded (the CLI refuses more up front too).
+        for (name, v, max) in [
+            ("max_outer", s.max_outer, Self::MAX_OUTER),
+            ("max_theta_iters", s.max_theta_iters, Self::MAX_INNER_ITERS),
+            ("max_y_iters", s.max_y_iters, Self::MAX_INNER_ITERS),
+        ] {
+            if v > max {
+                return Err(CoreError::InvalidParameter {
+                    name,
+                    value: v as f64,
+                });
+            }
+        }
         for &t in &s.theta_init {
             if !t.is_finite() {
                 return Err(CoreError::InvalidParameter {
@@ -394,5 +412,30 @@ impl AnalysisParams {
         next.validate().map_err(|_| SetError::BadValue)?;
         *self = next;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iteration_caps_and_the_new_keys_are_validated() {
+        let mut p = AnalysisParams::default();
+        assert_eq!(p.solver.y_step, YStep::Brier);
+        assert_eq!(p.solver.theta_init, DETECTOR_THETA);
+        assert!(p.set("max_theta_iters", "4294967295").is_err());
+        assert!(p.set("max_y_iters", "10001").is_err());
+        assert!(p.set("max_outer", "65").is_err());
+        assert!(p.set("max_theta_iters", "10000").is_ok());
+        assert!(p.set("theta3", "inf").is_err());
+        assert!(p.set("anchor", "-1").is_err());
+        assert!(p.set("beta", "0").is_ok() && p.beta == 0.0);
+        assert!(p.set("y_step", "brier").is_ok());
+        // `solver=` resets the schedule's details, the anchor and the start included.
+        assert!(p.set("solver", "balanced").is_ok());
+        assert_eq!(p.solver.anchor, 0.0);
+        assert_eq!(p.solver.theta_init, [1.0; 4]);
+        assert_eq!(p.solver.y_step, YStep::Exact);
     }
 }

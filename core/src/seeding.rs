@@ -90,6 +90,20 @@ pub fn kinetic_gate(v: Vec3, lo2: f32, inv_span: f32) -> f32 {
     clamp01((v2 - lo2) * inv_span)
 }
 
+/// A slot's acceptance probability per unit class scale at depth `d` of `col`:
+/// `p_unit·ρ(y_All(d))·κ(v_f(d))`, and 0 where `d` lies more than `max_gap` below the layer
+/// above it (air between two layers).
+#[inline]
+pub fn slot_probability(ctx: &SeedContext, col: &Column, d: f32) -> f32 {
+    let above = col.lerp_weights(d).0;
+    if d - col.depth[above] > ctx.max_gap {
+        return 0.0;
+    }
+    ctx.p_unit
+        * emission_ramp(col.y_at(d), ctx.y_min)
+        * kinetic_gate(col.velocity_at(d), ctx.gate_lo2, ctx.gate_inv_span)
+}
+
 /// Which draw of a slot a counter index names: `index = slot·SLOT_STRIDE + k`.
 pub mod draw {
     /// Counter indices per slot.
@@ -531,15 +545,7 @@ pub fn seed_slot(
     let top = col.depth[0];
     let bottom = col.depth[col.layers - 1] + ctx.pad;
     let d = top + (bottom - top) * r(draw::DEPTH);
-    let v_f = col.velocity_at(d);
-    let above = col.lerp_weights(d).0;
-    let p = if d - col.depth[above] > ctx.max_gap {
-        0.0 // in the air between two layers
-    } else {
-        ctx.p_unit
-            * emission_ramp(col.y_at(d), ctx.y_min)
-            * kinetic_gate(v_f, ctx.gate_lo2, ctx.gate_inv_span)
-    };
+    let p = slot_probability(ctx, col, d);
     let pm = p * ctx.max_emission_scale;
     let saturated = pm >= 1.0;
     if pm.is_nan() || u >= pm {
@@ -553,6 +559,7 @@ pub fn seed_slot(
         ctx.grid.camera_y - d,
         ctx.grid.origin_z + (j + r(draw::FOOT_Z)) * s,
     );
+    let v_f = col.velocity_at(d);
     let jit = |k| ctx.jitter * (2.0 * r(draw::JITTER + k) - 1.0);
     let velocity = v_f + Vec3::new(jit(0), jit(1), jit(2)); // v_dp = v_f + v_random (§5.1)
     (

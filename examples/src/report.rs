@@ -111,13 +111,16 @@ struct Resolution {
 
 /// The float64 reference of a setting: the same objective (class balancing, intercept,
 /// class-fraction hold) and the same outer schedule (alternations per frame, y first or
-/// θ first), every inner minimisation solved exactly: the exact y step, θ by Newton to
+/// θ first), every inner minimisation solved exactly: the exact (or Brier) y step, θ by Newton to
 /// ‖∇E‖∞ ≤ 1e-9 (up to 100 iterations). More alternations per frame are a different
 /// schedule, not a tighter one: iterated to a fixed point the (θ, y) alternation drifts to
 /// the trivial labelling y → 0 (the report's `outer` rows and their `mean_y` show it).
 fn tight(mut p: AnalysisParams) -> AnalysisParams {
     let s = &mut p.solver;
-    s.y_step = YStep::Exact;
+    // The explicit step iterated to convergence is the exact one; the Brier step is exact.
+    if s.y_step == YStep::Explicit {
+        s.y_step = YStep::Exact;
+    }
     s.theta_step = ThetaStep::Newton;
     s.max_theta_iters = 100;
     s.max_y_iters = 1;

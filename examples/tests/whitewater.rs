@@ -185,8 +185,8 @@ fn dam(out: &Path, extra: &[&str]) -> Vec<serde_json::Value> {
 #[test]
 fn dam_break_births_wait_for_the_impact_follow_the_late_waves_and_scale_with_rate() {
     let t = tempfile::tempdir().unwrap();
-    let a = dam(&t.path().join("rate2"), &[]);
-    let b = dam(&t.path().join("rate4"), &["--set", "diffuse.rate=4"]);
+    let a = dam(&t.path().join("rate3"), &[]);
+    let b = dam(&t.path().join("rate6"), &["--set", "diffuse.rate=6"]);
     let lx = 1.5;
     let births: Vec<u64> = a.iter().map(born).collect();
     let total: u64 = births.iter().sum();
@@ -223,7 +223,7 @@ fn dam_break_births_wait_for_the_impact_follow_the_late_waves_and_scale_with_rat
     // One amount knob: twice the rate, twice the births (±15%), the same frames.
     let total_b: u64 = b.iter().map(born).sum();
     let ratio = total_b as f64 / total as f64;
-    eprintln!("rate 4 vs 2: births {total_b} vs {total} (ratio {ratio:.3})");
+    eprintln!("rate 6 vs 3: births {total_b} vs {total} (ratio {ratio:.3})");
     assert!((ratio - 2.0).abs() <= 0.3, "{ratio}");
     // …and the births stay where they were: the first births come in the same frames.
     let first = |s: &[serde_json::Value]| s.iter().position(|l| born(l) > 0).unwrap();
@@ -233,4 +233,37 @@ fn dam_break_births_wait_for_the_impact_follow_the_late_waves_and_scale_with_rat
         first(&a),
         first(&b)
     );
+}
+
+#[test]
+fn a_tank_at_rest_whose_surface_falls_inside_a_cell_stays_silent() {
+    // The surface 0.53 m high cuts a cell (dx = 1/16 and 1/32 m): the sampling of the top
+    // cell sloshes a little at first, and that made bubbles at frame 0 before the gate.
+    for cells in ["[24, 16, 12]", "[48, 32, 24]"] {
+        let t = tempfile::tempdir().unwrap();
+        let out = t.path().join("tank");
+        ok(&[
+            "run",
+            "dam-break",
+            "--output",
+            out.to_str().unwrap(),
+            "--frames",
+            "30",
+            "--set",
+            &format!("domain.cells={cells}"),
+            "--set",
+            "column.width=1.5",
+            "--set",
+            "column.height=0.53",
+            "--set",
+            "output.ply=false",
+            "--set",
+            "output.preview=false",
+            "--set",
+            "output.heatmap_every=0",
+        ]);
+        for line in stats(&out) {
+            assert_eq!(born(&line), 0, "{cells}: still water seeded: {line}");
+        }
+    }
 }
