@@ -11,6 +11,10 @@
 //! class-split sums below, in the fixed order of [`crate::reduce`]) and
 //! [`crate::traits::Regression::update_y`]; [`solve`] runs the schedule on the host in
 //! float64 (θ has four entries; its solve costs nothing).
+//!
+//! (Over 600 lines: the per-pixel math, the moments and the host schedule of one stage,
+//! which the CPU, WGSL and float64 reference all mirror; the split along the schedule is
+//! left to issue 13.)
 
 use crate::math::{clamp01, Real};
 use crate::params::{AnalysisParams, SolverConfig, ThetaStep, YStep};

@@ -49,6 +49,10 @@
 //! ## Random numbers
 //! Every draw is [`crate::rng::uniform`] of the counter `(seed, step, node, slot·8 + k)`
 //! with `k` = [`draw`]`::*`, so any backend and any thread count draws the same numbers.
+//!
+//! (Over 600 lines: more than half is the unit tests of the emission law, the kinetic gate
+//! and the air-gap rule; the stage code itself is ~330 lines. Splitting the tests out is
+//! left to the file-split work of issue 13.)
 
 use crate::diffuse::{initial_lifetime, Class};
 use crate::error::CoreError;
