@@ -34,13 +34,32 @@ fn theta_iteration_converges_to_the_true_minimiser() {
     let n = 2000;
     let (f, y) = problem(n, 11);
     let (f64f, y64) = (f64s(&f), f64s(&y));
-    for (balanced, intercept) in [(false, false), (false, true), (true, true)] {
-        let (theta_star, g) = reference::fit_theta(&f64f, &y64, 0.01, balanced, intercept, 1e-10);
+    // Eq. 9 alone (anchor 0), balanced or not, and the default anchored fit
+    // (a‖θ − θ₀‖² with a = 1 and θ₀ the calibrated detector), whose minimiser differs.
+    let detector = AnalysisParams::with_solver(SolverKind::Newton)
+        .solver
+        .theta_init;
+    for (balanced, intercept, a) in [
+        (false, false, 0.0f32),
+        (false, true, 0.0),
+        (true, true, 0.0),
+        (false, false, 1.0),
+        (false, true, 1.0),
+    ] {
+        let mut prior = detector.map(|t| t as f64);
+        if !intercept {
+            prior[3] = 0.0;
+        }
+        let anchor = (&prior, a as f64);
+        let (theta_star, g) =
+            reference::fit_theta(&f64f, &y64, 0.01, anchor, balanced, intercept, 1e-10);
         assert!(g <= 1e-10, "reference Newton: gradient norm {g:e}");
 
         let mut params = AnalysisParams::with_solver(SolverKind::Newton);
         params.solver.balanced = balanced;
         params.solver.intercept = intercept;
+        params.solver.anchor = a;
+        params.solver.theta_init = prior.map(|t| t as f32);
         params.solver.tol_grad = 1e-10;
         params.solver.max_theta_iters = 50;
         // The schedule's Newton θ step in float64 reaches the same point.
@@ -75,7 +94,7 @@ fn theta_iteration_converges_to_the_true_minimiser() {
             assert!((theta_gd[j] - theta_star[j]).abs() < 1e-6, "gd θ{j}");
         }
         eprintln!(
-            "balanced={balanced} intercept={intercept}: θ* = {theta_star:.4?}; newton {} reductions, gradient descent {} reductions",
+            "balanced={balanced} intercept={intercept} anchor={a}: θ* = {theta_star:.4?}; newton {} reductions, gradient descent {} reductions",
             rep.reductions, rep_gd.reductions
         );
 
@@ -94,9 +113,10 @@ fn theta_iteration_converges_to_the_true_minimiser() {
         // Judged in float64: the float32 result is a minimiser to within its tolerance
         // (θ error ≈ ‖∇E‖/λ_min(H), so θ itself agrees to ~1e-3 relative).
         let Ok(m) = spindrift_core::regression::RegressionKernels::moments(&mut k, &theta32, false);
-        let o = spindrift_core::regression::objective(
+        let o = spindrift_core::regression::objective_anchored(
             &m,
             &theta32,
+            anchor,
             0.01,
             balanced,
             [true, true, true, intercept],

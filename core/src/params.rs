@@ -260,6 +260,19 @@ impl AnalysisParams {
     }
 }
 
+/// Particle diameters across the scene's width at the resolution the detector is calibrated
+/// at (the dam break's 96 cells, two particles per cell per axis).
+pub const REFERENCE_WIDTH_DP: f32 = 192.0;
+
+/// The length ℓ of the scene's speed unit `√(g·ℓ)`: `width / REFERENCE_WIDTH_DP`, with
+/// `width` the scene's larger horizontal side (world units). Speed thresholds in this unit
+/// (the velocity feature's `v_ref`, the seeding's kinetic gate) are the same in m/s at
+/// every resolution of a scene, and scale with √(size) when the scene is scaled (Froude).
+/// At 192 particle diameters across it equals d_p.
+pub fn speed_length(width: f32) -> f32 {
+    width / REFERENCE_WIDTH_DP
+}
+
 /// Fixed scene scales that make features dimensionless (never per-frame statistics).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SceneScales {
@@ -270,7 +283,7 @@ pub struct SceneScales {
     /// World length of one unit of normalised depth (the camera-to-floor distance).
     pub depth_scale: f32,
     /// Reference speed for the velocity features, world units per second; `√(g·d_p)` by
-    /// default.
+    /// default, `√(g·ℓ)` after [`SceneScales::with_scene_width`].
     pub v_ref: f32,
     /// Peeling threshold λ, world units (level feature x1 is the gap beyond it).
     pub lambda: f32,
@@ -286,6 +299,13 @@ impl SceneScales {
             v_ref: libm::sqrtf(9.81 * particle_diameter),
             lambda: 3.0 * particle_diameter,
         }
+    }
+
+    /// The same scales with `v_ref = √(g·ℓ)`, ℓ = [`speed_length`]`(width)` (g = 9.81):
+    /// the velocity feature then reads the same speeds alike at every resolution.
+    pub fn with_scene_width(mut self, width: f32) -> Self {
+        self.v_ref = libm::sqrtf(9.81 * speed_length(width));
+        self
     }
 
     /// All scales must be finite and positive.
@@ -437,5 +457,22 @@ mod tests {
         assert_eq!(p.solver.anchor, 0.0);
         assert_eq!(p.solver.theta_init, [1.0; 4]);
         assert_eq!(p.solver.y_step, YStep::Exact);
+    }
+
+    #[test]
+    fn the_velocity_reference_of_a_scene_width_does_not_change_with_the_resolution() {
+        let w = 1.5;
+        let at = |cells: f32| {
+            let dp = w / (2.0 * cells);
+            SceneScales::new(dp, dp, 1.0).with_scene_width(w).v_ref
+        };
+        assert_eq!(at(48.0), at(96.0));
+        assert_eq!(at(96.0), at(144.0));
+        // At 192 particle diameters across it is √(g·d_p), the default of `new`.
+        let dp = w / 192.0;
+        assert_eq!(at(96.0), SceneScales::new(dp, dp, 1.0).v_ref);
+        // Scaling the scene by 4 doubles it (Froude).
+        let big = SceneScales::new(4.0 * dp, 4.0 * dp, 4.0).with_scene_width(4.0 * w);
+        assert!((big.v_ref / at(96.0) - 2.0).abs() < 1e-6);
     }
 }

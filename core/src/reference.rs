@@ -9,7 +9,7 @@ use crate::features::{x1_detail, x2_curvature, x3_velocity_change, FeatureScales
 use crate::image::Dims;
 use crate::params::AnalysisParams;
 use crate::regression::{
-    moment_term, objective, solve, solve_spd4, update_y_pixel, Moments, RegressionKernels,
+    moment_term, objective_anchored, solve, solve_spd4, update_y_pixel, Moments, RegressionKernels,
     RegressionState, SolveReport, YUpdate,
 };
 
@@ -197,12 +197,14 @@ pub fn regress(
     (k.y, rep)
 }
 
-/// The minimiser of eq. 9 over θ for fixed labels y, by undamped-then-damped Newton in
-/// float64 until ‖∇E_s‖∞ ≤ `tol` (or 100 iterations). Returns θ and the final gradient norm.
+/// The minimiser of eq. 9 plus the anchor term `a‖θ − θ₀‖²` (`anchor = (θ₀, a)`; `a = 0`
+/// is eq. 9 alone) over θ for fixed labels y, by undamped-then-damped Newton in float64
+/// until ‖∇E_s‖∞ ≤ `tol` (or 100 iterations). Returns θ and the final gradient norm.
 pub fn fit_theta(
     features: &[f64],
     y: &[f64],
     r: f64,
+    anchor: (&[f64; 4], f64),
     balanced: bool,
     intercept: bool,
     tol: f64,
@@ -216,7 +218,7 @@ pub fn fit_theta(
     let active = [true, true, true, intercept];
     let mut theta = [0.0f64; 4];
     let Ok(mut m) = k.moments(&theta, true);
-    let mut o = objective(&m, &theta, r, balanced, active);
+    let mut o = objective_anchored(&m, &theta, anchor, r, balanced, active);
     for _ in 0..100 {
         let g = crate::regression::max_norm(&o.grad);
         if g <= tol {
@@ -232,7 +234,7 @@ pub fn fit_theta(
                 theta[3] - t * dir[3],
             ];
             let Ok(mt) = k.moments(&trial, true);
-            let ot = objective(&mt, &trial, r, balanced, active);
+            let ot = objective_anchored(&mt, &trial, anchor, r, balanced, active);
             let at_floor = (ot.cost - o.cost).abs() <= 1e-12 * o.cost.abs()
                 && crate::regression::max_norm(&ot.grad) < crate::regression::max_norm(&o.grad);
             if ot.cost <= o.cost || at_floor || t < 1e-12 {

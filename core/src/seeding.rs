@@ -14,8 +14,8 @@
 //!
 //! (0 where `d_k` lies more than `max_gap` below the layer above it: a gap wider than the
 //! peel thickness is air), with `κ` the kinetic gate ([`kinetic_gate`]): linear in the fluid's kinetic energy
-//! `|v_f|²` between `speed_min` and `speed_max` (in units of `√(|g|·d_p)`, defaults 2 and
-//! 4), so water at rest or barely moving emits nothing, whatever its sampling pattern
+//! `|v_f|²` between `speed_min` and `speed_max` (in units of `√(|g|·ℓ)`, defaults 2 and
+//! 4; ℓ = [`SeedParams::speed_length`], a fixed fraction of the scene's width, or d_p), so water at rest or barely moving emits nothing, whatever its sampling pattern
 //! makes the image features read (Ihmsen et al. 2012 gate their potentials the same way).
 //!
 //! where `rate` is the emission rate per node per unit τ at full criterion and `e_c` the
@@ -196,10 +196,15 @@ pub struct SeedParams {
     /// Half-width of the v_random cube, in units of `√(|g|·d_p)`.
     pub jitter: f32,
     /// The kinetic gate ([`kinetic_gate`]): below this fluid speed, in units of
-    /// `√(|g|·d_p)`, a slot emits nothing.
+    /// `√(|g|·ℓ)` (ℓ = [`SeedParams::speed_length`]), a slot emits nothing.
     pub speed_min: f32,
     /// At and above this speed (same units) the gate is open; 0 turns the gate off.
     pub speed_max: f32,
+    /// The length ℓ (world units) of the gate's speed unit `√(|g|·ℓ)`; 0 means ℓ = d_p.
+    /// Front ends set [`crate::params::speed_length`] of the scene's width, so the gate
+    /// opens at the same speed in m/s at every resolution of a scene (with ℓ = d_p a finer
+    /// grid would gate less); scaling the scene scales ℓ with it.
+    pub speed_length: f32,
     /// Air between layers: a slot whose depth lies more than this many particle diameters
     /// below the layer above it emits nothing (a gap larger than the peel thickness λ is
     /// air, not liquid). The default 4 is λ = 3 d_p with one d_p to spare.
@@ -218,6 +223,7 @@ impl Default for SeedParams {
             jitter: 0.25,
             speed_min: 2.0,
             speed_max: 4.0,
+            speed_length: 0.0,
             max_gap: 4.0,
         }
     }
@@ -232,6 +238,7 @@ impl SeedParams {
         nonneg("jitter", self.jitter)?;
         nonneg("speed_min", self.speed_min)?;
         nonneg("speed_max", self.speed_max)?;
+        nonneg("speed_length", self.speed_length)?;
         nonneg("max_gap", self.max_gap)?;
         if self.speed_max > 0.0 && self.speed_max <= self.speed_min {
             return Err(CoreError::InvalidParameter {
@@ -344,6 +351,11 @@ impl SeedContext {
             params.rate * (dt / tau) / params.n_seed as f32
         };
         let l = params.lifetime_scale;
+        let gate_gl = g * if params.speed_length > 0.0 {
+            params.speed_length
+        } else {
+            particle_diameter
+        };
         Ok(Self {
             seed,
             step,
@@ -356,10 +368,10 @@ impl SeedContext {
             lifetime_per_speed: [l[0] / g, l[1] / g, l[2] / g],
             pad: params.column_pad * particle_diameter,
             jitter: params.jitter * speed_scale(particle_diameter, g),
-            gate_lo2: params.speed_min * params.speed_min * (g * particle_diameter),
+            gate_lo2: params.speed_min * params.speed_min * gate_gl,
             gate_inv_span: if params.speed_max > 0.0 {
                 1.0 / ((params.speed_max * params.speed_max - params.speed_min * params.speed_min)
-                    * (g * particle_diameter))
+                    * gate_gl)
             } else {
                 0.0
             },
@@ -687,6 +699,47 @@ mod tests {
             ..p
         };
         assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn the_gate_of_a_scene_width_opens_at_the_same_speed_at_every_resolution() {
+        let g = 9.81;
+        // A 1.5 m wide scene at 48, 96 and 144 cells: d_p = 1.5/96, 1.5/192, 1.5/288.
+        let p = SeedParams {
+            speed_length: crate::params::speed_length(1.5),
+            ..SeedParams::default()
+        };
+        let ctxs = [96.0f32, 192.0, 288.0]
+            .map(|n| SeedContext::new(&p, &grid(2, 2), 1.5 / n, g, 0, 0, 0.01).unwrap());
+        for c in &ctxs[1..] {
+            assert_eq!(c.gate_lo2, ctxs[0].gate_lo2);
+            assert_eq!(c.gate_inv_span, ctxs[0].gate_inv_span);
+        }
+        // 2·√(g·1.5/192) ≈ 0.554 m/s: closed just below, open above 4·√(g·ℓ).
+        let unit = (g * 1.5 / 192.0f32).sqrt();
+        let gate = |v: f32| kinetic_gate(Vec3::X * v, ctxs[2].gate_lo2, ctxs[2].gate_inv_span);
+        assert_eq!(gate(2.0 * unit * 0.999), 0.0);
+        assert_eq!(gate(4.0 * unit * 1.001), 1.0);
+        // At the reference resolution ℓ is d_p: the same context as with ℓ = 0 (d_p).
+        let by_dp = SeedContext::new(
+            &SeedParams::default(),
+            &grid(2, 2),
+            1.5 / 192.0,
+            g,
+            0,
+            0,
+            0.01,
+        )
+        .unwrap();
+        assert_eq!(by_dp.gate_lo2, ctxs[1].gate_lo2);
+        assert_eq!(by_dp.gate_inv_span, ctxs[1].gate_inv_span);
+        for bad in [-1.0, f32::NAN, f32::INFINITY] {
+            let q = SeedParams {
+                speed_length: bad,
+                ..p
+            };
+            assert!(q.validate().is_err(), "{bad}");
+        }
     }
 
     #[test]

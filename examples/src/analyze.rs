@@ -172,7 +172,9 @@ pub fn apply_sets(
                     "--set: unknown key `{k}` (known: {}, depth_scale, v_ref)",
                     AnalysisParams::KEYS.join(", ")
                 ),
-                Err(SetError::BadValue) => bail!("--set {k}: invalid value `{v}`"),
+                Err(SetError::BadValue) => {
+                    return Err(crate::limits::bad_value(&format!("--set {k}"), k, v))
+                }
             },
         }
     }

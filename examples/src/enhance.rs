@@ -198,7 +198,9 @@ fn settings(sets: &[String]) -> Result<Settings> {
                                     "{key}: unknown key (known: layers, lambda, v_ref, {})",
                                     AnalysisParams::KEYS.join(", ")
                                 ),
-                                Err(SetError::BadValue) => bail!("{key}: invalid value {v}"),
+                                Err(SetError::BadValue) => {
+                                    return Err(crate::limits::bad_value(&key, &k, &s))
+                                }
                             }
                         }
                     }
@@ -573,6 +575,7 @@ struct EnhanceStats {
     diffuse: DiffuseCounts,
     dropped_seeds: u64,
     born: DiffuseCounts,
+    born_centroid: Option<[f32; 3]>,
     diffuse_backend: Option<&'static str>,
     max_speed: f32,
     front_x: Option<f32>,
@@ -707,7 +710,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
             capture.height
         );
     }
-    let mut scales = SceneScales::new(dp, pixel, size.y);
+    let mut scales = SceneScales::new(dp, pixel, size.y).with_scene_width(size.x.max(size.z));
     scales.lambda = st.lambda_dp * dp;
     if let Some(v) = st.v_ref {
         scales.v_ref = v;
@@ -715,6 +718,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     scales.validate().map_err(|e| anyhow!("analysis: {e}"))?;
     let d = &st.diffuse;
     let mut c = st.diffuse.to_config(a.seed, st.gravity)?;
+    c.seeding.speed_length = spindrift_core::params::speed_length(size.x.max(size.z));
     let (bulk, bulk_from) = match (st.bulk_count, &bulk_frame) {
         (Some(b), _) => (b, "diffuse.bulk_count"),
         (None, Some(f)) => (
@@ -923,6 +927,7 @@ where
             diffuse: r.diffuse,
             dropped_seeds: r.dropped_seeds,
             born: r.born,
+            born_centroid: r.born_centroid,
             diffuse_backend: r.diffuse_backend,
             max_speed,
             front_x,

@@ -105,6 +105,9 @@ pub struct Enhanced {
     pub dropped_seeds: u64,
     /// Seeds born in the frame, per class at birth.
     pub born: DiffuseCounts,
+    /// Centroid of the frame's births (world units); None without births or where the
+    /// stage does not report birth positions (the GPU stage).
+    pub born_centroid: Option<[f32; 3]>,
     /// Where the diffuse stage ran ([`DiffuseStage::backend_name`]; None while it is off).
     pub diffuse_backend: Option<&'static str>,
     /// Stage timings.
@@ -284,6 +287,9 @@ pub struct DiffuseFrameStats {
     pub dropped_seeds: u64,
     /// Seeds born per class at birth, summed over the substeps.
     pub born: ClassCounts,
+    /// Sum of the seeds' birth positions (the CPU stage only; `None` on the GPU, which
+    /// reads back the pool once a frame, after the seeds have moved).
+    pub born_position_sum: Option<[f64; 3]>,
     /// Diffuse substeps run.
     pub steps: u32,
 }
@@ -345,6 +351,10 @@ impl<B> DiffuseStage<B> for DiffuseSystem {
             })?;
             out.dropped_seeds += r.dropped_seeds as u64;
             out.born = add_counts(out.born, r.seeded_per_class);
+            let sum = out.born_position_sum.get_or_insert([0.0; 3]);
+            for (a, b) in sum.iter_mut().zip(r.seeded_position_sum) {
+                *a += b;
+            }
             out.counts = r.counts;
         }
         Ok(out)
@@ -572,6 +582,7 @@ where
         // is split into diffuse steps short enough for the emission to stay linear in dt.
         let (mut counts, mut dropped) = (DiffuseCounts::default(), 0u64);
         let mut born = DiffuseCounts::default();
+        let mut born_centroid = None;
         if let Some(sys) = self.diffuse.as_mut() {
             let clock = Instant::now();
             let views: Vec<LayerView<'_>> = layers
@@ -598,6 +609,11 @@ where
             dropped = r.dropped_seeds;
             counts = r.counts.into();
             born = r.born.into();
+            let n = (r.born.spray + r.born.foam + r.born.bubble) as f64;
+            born_centroid = r
+                .born_position_sum
+                .filter(|_| n > 0.0)
+                .map(|s| s.map(|x| (x / n) as f32));
             t.dp = ms(clock);
             t.dpp = if multi { t.dp } else { 0.0 };
         }
@@ -608,6 +624,7 @@ where
             diffuse: counts,
             dropped_seeds: dropped,
             born,
+            born_centroid,
             diffuse_backend: self.diffuse_backend(),
             times: t,
         })

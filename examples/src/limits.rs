@@ -67,6 +67,26 @@ pub fn check_values(
     Ok(())
 }
 
+/// The cap of an iteration-count key of the analysis (`max_outer`, `max_theta_iters`,
+/// `max_y_iters`), None for any other key.
+pub fn iteration_cap(key: &str) -> Option<u32> {
+    match key {
+        "max_outer" => Some(MAX_OUTER),
+        "max_theta_iters" | "max_y_iters" => Some(MAX_INNER_ITERS),
+        _ => None,
+    }
+}
+
+/// The error of a value the analysis parameters refused: `shown` is how the caller names
+/// the key (`--set max_outer`, `analysis.max_outer`), `key` the parameter, `value` as given.
+/// An iteration count beyond its cap says the cap.
+pub fn bad_value(shown: &str, key: &str, value: &str) -> anyhow::Error {
+    if let (Some(max), Ok(n)) = (iteration_cap(key), value.trim().parse::<u64>()) {
+        return anyhow::anyhow!("{shown} = {n}: must be from 1 to {max}");
+    }
+    anyhow::anyhow!("{shown}: invalid value `{value}`")
+}
+
 /// Refuses solver iteration counts beyond the limits; `prefix` is how the caller names
 /// the keys (`--set `, `analysis.`).
 pub fn check_solver(p: &AnalysisParams, prefix: &str) -> Result<()> {

@@ -79,6 +79,8 @@ pub struct FrameStats {
     pub dropped_seeds: u64,
     /// Diffuse particles born in the frame, per class at birth.
     pub born: DiffuseCounts,
+    /// Centroid of the frame's births, world units (null: no births, or the wgpu stage).
+    pub born_centroid: Option<[f32; 3]>,
     /// Where the diffuse stage ran: "cpu" or "wgpu" (null: diffuse off).
     pub diffuse_backend: Option<&'static str>,
     /// Largest fluid particle speed (m/s).
@@ -164,6 +166,8 @@ pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
         .diffuse
         .to_config(s.flip.seed, Vec3::from_array(s.flip.gravity))?;
     let dx = s.flip.grid.dx;
+    let n = s.flip.grid.cells();
+    c.seeding.speed_length = spindrift_core::params::speed_length(dx * n[0].max(n[2]) as f32);
     let ppc = (s.flip.particles_per_axis as f32).powi(3);
     c.thresholds.bulk_count = bulk_count(
         c.classify_radius * s.particle_diameter,
@@ -282,6 +286,7 @@ where
             diffuse: e.diffuse,
             dropped_seeds: e.dropped_seeds,
             born: e.born,
+            born_centroid: e.born_centroid,
             diffuse_backend: e.diffuse_backend,
             max_speed: self.solver.max_speed(),
             front_x,

@@ -292,9 +292,10 @@ pub struct DiffuseDef {
     pub drag: String,
     /// c_d (per τ) for "exact", k_d for "per-step".
     pub drag_coefficient: f32,
-    /// Kinetic gate: no emission below this fluid speed, in units of √(g·d_p).
+    /// Kinetic gate: no emission below this fluid speed, in units of √(g·ℓ), ℓ = the scene's
+    /// width / 192 (d_p at the presets' resolution, the same m/s at every resolution).
     pub speed_min: f32,
-    /// Kinetic gate fully open at this speed (units of √(g·d_p)); 0: no gate.
+    /// Kinetic gate fully open at this speed (same units); 0: no gate.
     pub speed_max: f32,
     /// No emission in gaps between layers wider than this (particle diameters).
     pub max_gap: f32,
@@ -907,12 +908,13 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
                         "{key}: unknown key (known: layers, lambda, v_ref, {})",
                         AnalysisParams::KEYS.join(", ")
                     ),
-                    Err(SetError::BadValue) => bail!("{key}: invalid value {v}"),
+                    Err(SetError::BadValue) => return Err(crate::limits::bad_value(&key, k, &s)),
                 }
             }
         }
     }
-    let mut scales = SceneScales::new(dp as f32, pixel as f32, size[1] as f32);
+    let mut scales = SceneScales::new(dp as f32, pixel as f32, size[1] as f32)
+        .with_scene_width(size[0].max(size[2]) as f32);
     scales.lambda = (lambda * dp) as f32;
     if let Some(v) = v_ref {
         scales.v_ref = v as f32;

@@ -220,6 +220,16 @@ fn run_backend_wgpu_matches_cpu_or_is_refused() {
             SMALL,
             "--set",
             "analysis.mu=1",
+            // The backends, not the emission law, are under test: in six frames the small
+            // tank's column has not hit anything, so the default law (no births before
+            // the impact) makes nothing. No gate, no criterion threshold, rate 10: about
+            // 50 particles (conformance checks the gate's and the ramp's WGSL).
+            "--set",
+            "diffuse.speed_max=0",
+            "--set",
+            "diffuse.y_min=0",
+            "--set",
+            "diffuse.rate=10",
             "--set",
             "output.preview=false",
             "--output",
@@ -282,7 +292,7 @@ fn run_backend_wgpu_matches_cpu_or_is_refused() {
     let (sw, sc) = (stats(&out), stats(&cpu));
     assert_eq!(sw.len(), WGPU_FRAMES);
     assert_eq!(sw.len(), sc.len());
-    // Something to compare: particles alive at the end (the run makes about 40).
+    // Something to compare: particles alive at the end (the run makes about 50).
     let total = |l: &serde_json::Value| -> u64 {
         ["spray", "foam", "bubble"]
             .iter()

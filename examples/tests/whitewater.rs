@@ -225,7 +225,30 @@ fn dam_break_births_wait_for_the_impact_follow_the_late_waves_and_scale_with_rat
     let ratio = total_b as f64 / total as f64;
     eprintln!("rate 6 vs 3: births {total_b} vs {total} (ratio {ratio:.3})");
     assert!((ratio - 2.0).abs() <= 0.3, "{ratio}");
-    // …and the births stay where they were: the first births come in the same frames.
+    // …and the births stay where they were: their centroid over the run moves by at most
+    // 2 d_p (d_p = 1.5/96 m at 48 cells), and the first births come in the same frames.
+    let centroid = |s: &[serde_json::Value]| {
+        let (mut c, mut n) = ([0.0f64; 3], 0.0);
+        for l in s.iter().filter(|l| born(l) > 0) {
+            let w = born(l) as f64;
+            let p = &l["born_centroid"];
+            for (a, ci) in c.iter_mut().enumerate() {
+                *ci += w * p[a].as_f64().expect("born_centroid of a CPU run");
+            }
+            n += w;
+        }
+        c.map(|x| x / n)
+    };
+    let (ca, cb) = (centroid(&a), centroid(&b));
+    let shift =
+        ((ca[0] - cb[0]).powi(2) + (ca[1] - cb[1]).powi(2) + (ca[2] - cb[2]).powi(2)).sqrt();
+    let dp = 1.5 / 96.0;
+    eprintln!(
+        "births' centroid {ca:.3?} vs {cb:.3?}: shift {:.2} d_p",
+        shift / dp
+    );
+    assert!(shift <= 2.0 * dp, "{ca:?} vs {cb:?}");
+    // The first births come in the same frames.
     let first = |s: &[serde_json::Value]| s.iter().position(|l| born(l) > 0).unwrap();
     assert!(
         first(&a).abs_diff(first(&b)) <= 2,

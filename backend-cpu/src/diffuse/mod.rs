@@ -216,6 +216,9 @@ pub struct StepStats {
     pub seeded: u32,
     /// Seeds written per class at birth.
     pub seeded_per_class: ClassCounts,
+    /// Sum of the seeds' birth positions (world units; divide by `seeded` for their
+    /// centroid).
+    pub seeded_position_sum: [f64; 3],
     /// Seeds dropped because the pool was full (`dropped_seeds`).
     pub dropped_seeds: u32,
     /// Candidate slots whose probability reached 1 (dt too long for the rate).
@@ -340,6 +343,7 @@ impl DiffuseSystem {
         st.timings.bin_ms = ms(t);
 
         let t = Instant::now();
+        let before = self.pool.len();
         let rep = seeding::seed_nodes(
             &ctx,
             input.layers,
@@ -350,6 +354,11 @@ impl DiffuseSystem {
         (st.seeded, st.dropped_seeds, st.saturated_slots) =
             (rep.seeded, rep.dropped, rep.saturated);
         st.seeded_per_class = rep.per_class;
+        for p in &self.pool.as_slice()[before..] {
+            for (acc, x) in st.seeded_position_sum.iter_mut().zip(p.pos().to_array()) {
+                *acc += x as f64;
+            }
+        }
         st.timings.seed_ms = ms(t);
 
         let t = Instant::now();

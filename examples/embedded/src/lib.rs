@@ -122,7 +122,8 @@ mod tests {
             camera_y: 1.0,
         };
         let params = SeedParams {
-            rate: 1.0e6, // every slot accepted where y = 1
+            rate: 1.0e6,    // every slot accepted where y = 1 …
+            speed_max: 0.0, // … however slowly the water moves (no kinetic gate)
             ..SeedParams::default()
         };
         let ctx = SeedContext::new(&params, &grid, 0.01, 9.81, 1, 0, 0.01).unwrap();
