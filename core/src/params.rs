@@ -260,15 +260,15 @@ impl AnalysisParams {
     }
 }
 
-/// Particle diameters across the scene's width at the resolution the detector is calibrated
-/// at (the dam break's 96 cells, two particles per cell per axis).
+/// Particle spacings across the scene's width at the resolution the presets are built at
+/// (96 cells across, two particles per cell per axis): the speed unit's length ℓ is one
+/// such spacing (`dx/2` there, 0.81·d_p for 8 particles per cell).
 pub const REFERENCE_WIDTH_DP: f32 = 192.0;
 
 /// The length ℓ of the scene's speed unit `√(g·ℓ)`: `width / REFERENCE_WIDTH_DP`, with
 /// `width` the scene's larger horizontal side (world units). Speed thresholds in this unit
 /// (the velocity feature's `v_ref`, the seeding's kinetic gate) are the same in m/s at
 /// every resolution of a scene, and scale with √(size) when the scene is scaled (Froude).
-/// At 192 particle diameters across it equals d_p.
 pub fn speed_length(width: f32) -> f32 {
     width / REFERENCE_WIDTH_DP
 }

@@ -15,7 +15,7 @@
 //! (0 where `d_k` lies more than `max_gap` below the layer above it: a gap wider than the
 //! peel thickness is air), with `κ` the kinetic gate ([`kinetic_gate`]): linear in the fluid's kinetic energy
 //! `|v_f|²` between `speed_min` and `speed_max` (in units of `√(|g|·ℓ)`, defaults 2 and
-//! 4; ℓ = [`SeedParams::speed_length`], a fixed fraction of the scene's width, or d_p), so water at rest or barely moving emits nothing, whatever its sampling pattern
+//! 4; ℓ = [`SeedParams::speed_length`], the scene's width / 192, or d_p), so water at rest or barely moving emits nothing, whatever its sampling pattern
 //! makes the image features read (Ihmsen et al. 2012 gate their potentials the same way).
 //!
 //! where `rate` is the emission rate per node per unit τ at full criterion and `e_c` the

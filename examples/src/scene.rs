@@ -293,7 +293,8 @@ pub struct DiffuseDef {
     /// c_d (per τ) for "exact", k_d for "per-step".
     pub drag_coefficient: f32,
     /// Kinetic gate: no emission below this fluid speed, in units of √(g·ℓ), ℓ = the scene's
-    /// width / 192 (d_p at the presets' resolution, the same m/s at every resolution).
+    /// width / 192 (the particle spacing at the presets' 96 cells across; the same m/s at
+    /// every resolution).
     pub speed_min: f32,
     /// Kinetic gate fully open at this speed (same units); 0: no gate.
     pub speed_max: f32,
