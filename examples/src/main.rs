@@ -55,7 +55,9 @@ enum Cmd {
 }
 
 fn main() {
-    // Before any other thread: an interrupted command removes its partial outputs.
+    // Before any other thread: large buffers go back to the system when freed, and an
+    // interrupted command removes its partial outputs.
+    memory::return_large_buffers();
     outdir::install_signal_cleanup();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
