@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{ok as run, stats};
+use common::{half_dam_break, ok as run, stats};
 use std::path::Path;
 
 fn diffuse_total(line: &serde_json::Value) -> u64 {
@@ -45,28 +45,9 @@ fn still_water_emits_no_diffuse_particles() {
     }
 }
 
-/// The reduced dam break of the diffuse tests: 48×32×24 cells (half the preset's
-/// resolution), 70 frames, default analysis and seeding. (At 24×16×12 the wave makes a
-/// handful of diffuse particles: too few to compare amounts.)
-const REDUCED: [&str; 10] = [
-    "--frames",
-    "70",
-    "--set",
-    "domain.cells=[48, 32, 24]",
-    "--set",
-    "output.preview=false",
-    "--set",
-    "output.ply=false",
-    "--set",
-    "output.heatmap_every=0",
-];
-
+/// The reduced dam break of the diffuse tests: 48×32×24 cells, 70 frames.
 fn reduced_run(out: &Path, extra: &[&str]) -> Vec<serde_json::Value> {
-    let mut a = vec!["run", "dam-break", "--output", out.to_str().unwrap()];
-    a.extend_from_slice(&REDUCED);
-    a.extend_from_slice(extra);
-    run(&a);
-    stats(out)
+    half_dam_break(out, 70, extra)
 }
 
 #[test]

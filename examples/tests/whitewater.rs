@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{ok, stats};
+use common::{half_dam_break, ok, stats};
 use std::io::Write;
 use std::path::Path;
 
@@ -161,25 +161,7 @@ fn resting_water_makes_no_whitewater_however_it_is_sampled() {
 
 /// The dam break at half the preset's resolution (48×32×24 cells), 90 frames.
 fn dam(out: &Path, extra: &[&str]) -> Vec<serde_json::Value> {
-    let mut a = vec![
-        "run",
-        "dam-break",
-        "--output",
-        out.to_str().unwrap(),
-        "--frames",
-        "90",
-        "--set",
-        "domain.cells=[48, 32, 24]",
-        "--set",
-        "output.preview=false",
-        "--set",
-        "output.ply=false",
-        "--set",
-        "output.heatmap_every=0",
-    ];
-    a.extend_from_slice(extra);
-    ok(&a);
-    stats(out)
+    half_dam_break(out, 90, extra)
 }
 
 #[test]

@@ -161,3 +161,30 @@ pub fn npy_f32(shape: &[usize], v: &[f32]) -> Vec<u8> {
         &data,
     )
 }
+
+/// The dam break at half the preset's resolution (48×32×24 cells, default analysis and
+/// seeding) for `frames` frames, writing only `stats.jsonl` (no previews, PLY or heat
+/// maps), with `extra` arguments; its stats lines. (At 24×16×12 the wave makes a handful
+/// of diffuse particles: too few to compare amounts.)
+pub fn half_dam_break(out: &Path, frames: u32, extra: &[&str]) -> Vec<serde_json::Value> {
+    let frames = frames.to_string();
+    let mut a = vec![
+        "run",
+        "dam-break",
+        "--output",
+        out.to_str().unwrap(),
+        "--frames",
+        &frames,
+        "--set",
+        "domain.cells=[48, 32, 24]",
+        "--set",
+        "output.preview=false",
+        "--set",
+        "output.ply=false",
+        "--set",
+        "output.heatmap_every=0",
+    ];
+    a.extend_from_slice(extra);
+    ok(&a);
+    stats(out)
+}
