@@ -8,6 +8,10 @@
 //! command buffer may dispatch a kernel many times with different parameters. The state lock
 //! is held from the first dispatch of a batch to its submission (and read-back), so batches
 //! from several threads never interleave their arena writes.
+//!
+//! (Over 600 lines: every pipeline and bind-group layout of the backend is created in one
+//! place, so a shader's bindings are checked once at start-up; splitting per stage is issue
+//! 13's work.)
 
 use crate::error::WgpuError;
 use crate::shaders::{Stage, STAGES};

@@ -36,6 +36,9 @@
 //!
 //! Read-backs: `classify` (3 counts), `advect` (the pool, with solids; the killed count),
 //! `seed` (6 words), `compact` (the count alive), `download_pool`.
+//!
+//! (Over 600 lines: the host side of three WGSL stages (classification, advection,
+//! compaction) that share one pool buffer; splitting per stage is issue 13's work.)
 
 use crate::context::{padded, Access, KernelDesc, Recorder, Scratch, K};
 use crate::{WgpuBackend, WgpuBuffer, WgpuError, SLOT_FLOATS};

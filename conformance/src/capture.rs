@@ -19,6 +19,9 @@
 //!   rounding of the threshold (or a centre within rounding of a pixel edge) is ambiguous:
 //!   it is counted and reported, not compared. Against the CPU every flag and the count
 //!   must be equal.
+//!
+//! (Over 600 lines: capture and peeling cases, their float64 references and their
+//! tolerances; one stage, left whole.)
 
 use crate::cases::Rng;
 use crate::compare::{compare, Want};

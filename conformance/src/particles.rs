@@ -22,6 +22,9 @@
 //! * `compact`: the pool after the stable partition, word for word against the host's
 //!   `retain(is_alive)` (lifetimes ≤ 0, −0, NaN, subnormal, ∞).
 //! * `seed_pool`: the pool after a seeding step against the CPU's, word for word.
+//!
+//! (Over 600 lines: the float64 references and cases of classification, advection and
+//! compaction, which share one particle set; splitting per stage is issue 13's work.)
 
 use crate::cases::Rng;
 use crate::compare::{compare, Want};

@@ -8,6 +8,9 @@
 //! evaluation's error ([`Slot64::band`], from [`reference_slot`]); a decision that differs
 //! inside the band is counted and reported, one that differs outside fails. The candidates' positions and
 //! velocities are compared like any stage (stage `seed_candidates`).
+//!
+//! (Over 600 lines: the float64 seeding reference (gate, air gap, rounding bands) and its
+//! cases; one stage, left whole.)
 
 use crate::cases::{layers, Rng};
 use crate::compare::{compare, Stats, Want};

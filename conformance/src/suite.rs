@@ -1,6 +1,9 @@
 //! The suite, generic over the kernel traits: each function runs one stage on a backend for
 //! every case, and compares the result with the float64 reference and, when given, with the
 //! CPU backend (the reference implementation of every GPU kernel).
+//!
+//! (Over 600 lines: one function per stage of the suite, generic over the traits; splitting
+//! per stage is issue 13's work.)
 
 use crate::cases::{self, GuidedCase};
 use crate::compare::{compare, values, values32, Stats, Want};

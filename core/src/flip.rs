@@ -18,6 +18,9 @@
 //!   ([`face_open_fraction`]) that weights the variational pressure solve (Batty 2007).
 //!
 //! Units: world units (metres) and seconds. A signed distance is negative inside a solid.
+//!
+//! (Over 600 lines: the shared FLIP math is ~510 lines; the rest is its unit tests (line
+//! 518 on).)
 
 use crate::rng::{uniform, Counter};
 

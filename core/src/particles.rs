@@ -30,6 +30,9 @@
 //! [`crate::seeding`] line for line. [`Collider`] is a host trait: a GPU backend samples it
 //! into a signed-distance grid once per step, or runs `advect` for the particles near
 //! solids on the host.
+//!
+//! (Over 600 lines: three stages that share the particle type (classification, advection,
+//! compaction), ~720 lines, then their unit tests; splitting per stage is issue 13's work.)
 
 use crate::diffuse::{
     bubble_velocity_exact, bubble_velocity_step, foam_step, spray_step, Class, ClassThresholds,

@@ -57,6 +57,10 @@
 //! `velocity_unmatched`, `outside_domain` and `read`, the ms to read the frame) and
 //! `enhance.json` (the domain, image size, pixel size and bulk count used). Diffuse
 //! positions are in the input's world coordinates.
+//!
+//! (Over 600 lines: argument handling, input matching and the frame loop of one command,
+//! then its unit tests (line 958 on); moving the loop into the pipeline library is issue
+//! 13's work.)
 
 use crate::backend::BackendChoice;
 use crate::enhancer::{

@@ -25,6 +25,10 @@
 //! for the files and the counts). Both split a frame into the same substeps and draw the
 //! same random numbers; the GPU's seeding decisions and pool order are the CPU's, its
 //! classification velocity a few roundings apart (`spindrift_wgpu::diffuse`).
+//!
+//! (Over 600 lines: the shared post-simulation pipeline (capture, analysis, diffuse stage,
+//! both backends); it is the seed of the pipeline library of issue 13, where it will be
+//! split per stage.)
 
 use crate::io::{finite_range, heat_map_png, write_atomic};
 use crate::scene::OutputDef;

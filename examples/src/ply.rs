@@ -12,6 +12,9 @@
 //!
 //! **`.npy`**: float32 or float64 arrays of shape N×3 (positions) or N×6 (positions, then
 //! velocities).
+//!
+//! (Over 600 lines: a strict PLY reader (~640 lines: header, every scalar type, ASCII and
+//! both byte orders) and its unit tests.)
 
 use crate::io::{read_npy, NpyArray};
 use anyhow::{bail, Context, Result};

@@ -23,6 +23,9 @@
 //!
 //! Outputs: `error_vs_time.csv` and `error_vs_time.svg` (log-log, Pareto front of the
 //! whole-step rows marked), written through a staging directory.
+//!
+//! (Over 600 lines: the error-vs-time sweep, its references and its plot; splitting is
+//! issue 13's work.)
 
 use crate::bench::median;
 use crate::io::write_atomic;

@@ -34,6 +34,9 @@
 //!   `heatmap_frames` [[]].
 //! * `[render]` `enabled` [false], `eye`, `target`, `fov`, `width`, `height`, `mesh`,
 //!   `pov`, `movie`, `every`, `[render.look]` (`spindrift_render::config`).
+//!
+//! (Over 600 lines: the scene file format (every section and key, with one-line errors),
+//! ~950 lines, then its unit tests; splitting per section is issue 13's work.)
 
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Deserialize;

@@ -1,5 +1,8 @@
 //! `spindrift enhance` end to end (issue 7): the self-consistency with `spindrift run`,
 //! velocities by finite differences, every input format, and bad input.
+//!
+//! (Over 600 lines: one end-to-end contract (enhance against run) with its fixtures; left
+//! whole so the fixtures are written once.)
 
 mod common;
 

@@ -12,6 +12,9 @@
 //! particles of a cell in input order — however the work is split (per-chunk histograms,
 //! chunk-minor offsets), so every later sum over a neighbourhood runs in one fixed order
 //! whatever the thread count.
+//!
+//! (Over 600 lines: the hash itself is ~450 lines; the rest is its unit tests (line 698
+//! on).)
 
 use crate::CpuError;
 use glam::Vec3;

@@ -26,6 +26,10 @@
 //! Every parallel loop either maps element by element or reduces over fixed chunks in a
 //! fixed order (see `transfer` and `pressure`), so a seeded run is bit-identical for any
 //! number of rayon threads.
+//!
+//! (Over 600 lines: one solver struct whose step runs boundaries, transfers, pressure and
+//! advection in order; transfers, pressure and solids already live in their own files, and
+//! splitting the step driver further is issue 13's file-split work.)
 
 mod pressure;
 mod solids;
