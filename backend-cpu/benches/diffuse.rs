@@ -59,6 +59,7 @@ fn scene() -> Scene {
             camera_y: size.y,
         },
         particle_diameter: d_p,
+        open: [false; 6],
     };
     let config = DiffuseConfig {
         seed: 1,

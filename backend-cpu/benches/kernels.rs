@@ -250,6 +250,7 @@ fn diffuse(c: &mut Criterion) {
             camera_y: size.y,
         },
         particle_diameter: d_p,
+        open: [false; 6],
     };
     let sys = DiffuseSystem::new(config, geometry).unwrap();
     let cp: ClassifyParams = *sys.classify_params();

@@ -12,7 +12,8 @@ struct Params {
     mode: u32,
     // 0: DragModel::PerStep { k_d = drag }, 1: DragModel::Rate { c_d = drag } (1/s).
     drag_kind: u32,
-    _pad0: u32,
+    // AdvectParams::open: bit k = side k (x−, x+, y−, y+, z−, z+) is open.
+    open: u32,
     gravity_x: f32,
     gravity_y: f32,
     gravity_z: f32,
@@ -186,6 +187,14 @@ fn advect_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
         let lo = vec3<f32>(params.min_x, params.min_y, params.min_z);
         let hi = vec3<f32>(params.max_x, params.max_y, params.max_z);
         let e = params.restitution;
+        // leaves_open_side, before the walls clamp the particle back in.
+        var left = false;
+        for (var a = 0u; a < 3u; a++) {
+            if (((params.open >> (2u * a)) & 1u) == 1u && x[a] < lo[a])
+                || (((params.open >> (2u * a + 1u)) & 1u) == 1u && x[a] > hi[a]) {
+                left = true;
+            }
+        }
         for (var a = 0u; a < 3u; a++) {
             if x[a] <= lo[a] {
                 x[a] = lo[a];
@@ -198,6 +207,9 @@ fn advect_main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
                     v[a] = v[a] * -e;
                 }
             }
+        }
+        if left {
+            life = 0.0;
         }
         let ok = finite(x.x) && finite(x.y) && finite(x.z) && finite(v.x) && finite(v.y)
             && finite(v.z) && (bitcast<u32>(life) & 0x7fffffffu) <= 0x7f800000u;

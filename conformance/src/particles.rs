@@ -181,7 +181,15 @@ pub fn particle_cases() -> Vec<ParticleCase> {
         c.particles.push(DiffuseParticle::new(x, v, 1.0, class));
     }
     c.advect = AdvectParams::new(G, 0.5, DragModel::PerStep { k_d: 1.0 }, 0.02, c.domain, 0.5);
+    // The same particles with the top, the x− and the z+ sides open: those that cross one
+    // die (t_life = 0) inside the box, the others meet the walls.
+    let mut o = c.clone();
+    o.name = "open sides".to_string();
+    o.advect = o
+        .advect
+        .with_open_sides([true, false, false, true, false, true]);
     out.push(c);
+    out.push(o);
     // Every fluid particle in one cell; diffuse particles in and around it.
     let mut c = random_case("one cell", 5, 0, 0);
     // Inside GPU cell (10, 6, 10) of side 0.05·(1 + 1e-4) from the domain corner.
@@ -569,6 +577,11 @@ fn reference_advect(
         }
     }
     let (lo, hi) = (a.domain.min.to_array(), a.domain.max.to_array());
+    // leaves_open_side, before the walls clamp it back in.
+    let left = (0..3).any(|k| {
+        (a.open >> (2 * k) & 1 == 1 && x[k] < lo[k] as f64)
+            || (a.open >> (2 * k + 1) & 1 == 1 && x[k] > hi[k] as f64)
+    });
     let mut alt = [None; 3];
     let band = 8.0 * U32 * xs;
     for k in 0..3 {
@@ -591,6 +604,9 @@ fn reference_advect(
             let clamped = if into { -e * free } else { free };
             alt[k] = Some(if v[k] == free { clamped } else { free });
         }
+    }
+    if left {
+        life = 0.0;
     }
     let finite = x.iter().chain(&v).all(|a| a.is_finite()) && !life.is_nan();
     if !finite {

@@ -435,9 +435,22 @@ pub struct AdvectParams {
     pub domain: Aabb,
     /// Restitution of walls and solids: 0 removes the velocity into the wall, 1 reflects it.
     pub restitution: f32,
+    /// Open sides of the domain (bit k: side k in the order x−, x+, y−, y+, z−, z+; 0: a
+    /// closed box): a particle that crosses one gets `t_life = 0` (the next compaction
+    /// removes it), as the fluid that leaves there is removed.
+    pub open: u32,
 }
 
 impl AdvectParams {
+    /// The same parameters with the `open` sides (x−, x+, y−, y+, z−, z+) as a bit mask.
+    pub fn with_open_sides(mut self, open: [bool; 6]) -> Self {
+        self.open = open
+            .iter()
+            .enumerate()
+            .fold(0, |m, (k, &o)| m | ((o as u32) << k));
+        self
+    }
+
     /// Converts a drag law given in scene units (`c_d` per τ) to world units.
     pub fn new(
         gravity: Vec3,
@@ -457,6 +470,7 @@ impl AdvectParams {
             drag,
             domain,
             restitution,
+            open: 0,
         }
     }
 }
@@ -523,6 +537,16 @@ pub fn collide_walls(x: Vec3, v: Vec3, domain: &Aabb, e: f32) -> (Vec3, Vec3) {
         }
     }
     (x, v)
+}
+
+/// Whether `x` lies beyond one of the `open` sides of `domain` (bit k: side k in the order
+/// x−, x+, y−, y+, z−, z+); on the side itself is still inside.
+#[inline]
+pub fn leaves_open_side(x: Vec3, domain: &Aabb, open: u32) -> bool {
+    (0..3).any(|a| {
+        (open >> (2 * a) & 1 == 1 && x[a] < domain.min[a])
+            || (open >> (2 * a + 1) & 1 == 1 && x[a] > domain.max[a])
+    })
 }
 
 /// A solid the diffuse particles collide with. Implemented by the simulation's solids.
@@ -634,9 +658,13 @@ pub fn advect_and_collide<C: Collider + ?Sized>(
 ) -> (DiffuseParticle, bool) {
     let mut q = advect_particle(p, v_f, a, dt);
     let (x, v) = collide_solid(q.pos(), q.vel(), solid, a.restitution);
+    let left = leaves_open_side(x, &a.domain, a.open);
     let (x, v) = collide_walls(x, v, &a.domain, a.restitution);
     q.position = x.to_array();
     q.velocity = v.to_array();
+    if left {
+        q.lifetime = 0.0;
+    }
     let finite = x.is_finite() && v.is_finite() && !q.lifetime.is_nan();
     if !finite {
         q.lifetime = 0.0;
@@ -838,6 +866,46 @@ mod tests {
             let q = advect_particle(p, Vec3::X, &a, 0.25);
             let expect = if c == Class::Foam { 0.75 } else { 1.0 };
             assert_eq!(q.lifetime, expect, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn a_particle_that_crosses_an_open_side_dies_inside_the_box_and_the_closed_sides_hold() {
+        let closed = AdvectParams::new(G, 0.5, DragModel::Rate { c_d: 1.0 }, 0.05, unit_box(), 0.0);
+        let top = closed.with_open_sides([false, false, false, true, false, false]);
+        assert_eq!((closed.open, top.open), (0, 0b1000));
+        // Spray rising through the top at 2 m/s: closed, it stops at the lid alive; open,
+        // it is killed (t_life = 0) and its record stays inside the box.
+        let up = DiffuseParticle::new(Vec3::new(0.5, 0.95, 0.5), Vec3::Y * 2.0, 1.0, Class::Spray);
+        let (q, bad) = advect_and_collide(up, Vec3::ZERO, &closed, 0.1, &NoSolids);
+        assert!(!bad && q.is_alive() && q.pos().y == 1.0);
+        let (q, bad) = advect_and_collide(up, Vec3::ZERO, &top, 0.1, &NoSolids);
+        assert!(!bad && !q.is_alive() && q.pos().y == 1.0 && unit_box().contains(q.pos()));
+        // The open top does not open the floor or the side walls.
+        for (x, v) in [
+            (Vec3::new(0.5, 0.05, 0.5), Vec3::NEG_Y * 2.0),
+            (Vec3::new(0.95, 0.5, 0.5), Vec3::X * 2.0),
+            (Vec3::new(0.5, 0.5, 0.05), Vec3::NEG_Z * 2.0),
+        ] {
+            let p = DiffuseParticle::new(x, v, 1.0, Class::Spray);
+            assert!(advect_and_collide(p, Vec3::ZERO, &top, 0.1, &NoSolids)
+                .0
+                .is_alive());
+        }
+        // On the side itself is inside; every side opens on its own bit.
+        assert!(!leaves_open_side(
+            Vec3::new(0.5, 1.0, 0.5),
+            &unit_box(),
+            0b1000
+        ));
+        for k in 0..6 {
+            let mut x = Vec3::splat(0.5);
+            x[k / 2] = if k % 2 == 0 { -0.01 } else { 1.01 };
+            assert!(leaves_open_side(x, &unit_box(), 1 << k), "side {k}");
+            assert!(
+                !leaves_open_side(x, &unit_box(), 0b111111 & !(1 << k)),
+                "side {k}"
+            );
         }
     }
 

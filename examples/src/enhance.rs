@@ -43,7 +43,8 @@
 //! `--set section.key=VALUE` takes the keys of a scene file (README, "The command line"):
 //! `analysis.*` (`layers`, default 1; `lambda`, default 3; `v_ref` and the paper's names),
 //! `capture.kernel_radius`, `diffuse.*` plus `diffuse.bulk_count`, `output.*` (`ply`,
-//! `ply_every`, `preview`, `heatmap_every`, `heatmap_frames`) and `domain.gravity`.
+//! `ply_every`, `preview`, `heatmap_every`, `heatmap_frames`), `domain.gravity` and
+//! `domain.open` (the sides diffuse particles leave through, as in `run`).
 //! The classification's bulk count is, unless `diffuse.bulk_count` sets it, estimated from
 //! the first non-empty frame: the 95th percentile of the number of particles within the
 //! classification radius (3·d_p) of each particle (a sample of up to 20 000), so
@@ -136,6 +137,8 @@ struct Settings {
     bulk_count: Option<f32>,
     output: OutputDef,
     gravity: Vec3,
+    /// `domain.open`: sides diffuse particles leave through (run's open sides).
+    open: [bool; 6],
 }
 
 fn settings(sets: &[String]) -> Result<Settings> {
@@ -153,6 +156,7 @@ fn settings(sets: &[String]) -> Result<Settings> {
         bulk_count: None,
         output: OutputDef::default(),
         gravity: Vec3::new(0.0, -9.81, 0.0),
+        open: [false; 6],
     };
     let num = |key: &str, v: &toml::Value| -> Result<f64> {
         v.as_float()
@@ -240,8 +244,17 @@ fn settings(sets: &[String]) -> Result<Settings> {
             "output" => st.output = deserialize("output", t)?,
             "domain" => {
                 for (k, v) in t {
+                    if k == "open" {
+                        let sides: Vec<String> = v.clone().try_into().map_err(|_| {
+                            anyhow!("domain.open: expected a list of sides, got {v}")
+                        })?;
+                        st.open = crate::scene::open_sides(&sides)?;
+                        continue;
+                    }
                     if k != "gravity" {
-                        bail!("domain.{k}: unknown key (known: gravity; the box is --domain)");
+                        bail!(
+                            "domain.{k}: unknown key (known: gravity, open; the box is --domain)"
+                        );
                     }
                     let g: [f64; 3] = v
                         .clone()
@@ -746,6 +759,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
             camera_y: capture.camera_y,
         },
         particle_diameter: dp,
+        open: st.open,
     };
     let config = EnhancerConfig {
         capture,

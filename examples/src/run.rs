@@ -192,6 +192,7 @@ pub fn enhancer_config(s: &Scene) -> Result<EnhancerConfig> {
                 camera_y: cp.camera_y,
             },
             particle_diameter: s.particle_diameter,
+            open: s.flip.open,
         };
         Some((diffuse_config(s)?, geometry))
     } else {

@@ -518,6 +518,26 @@ pub fn apply_set(table: &mut toml::Table, s: &str) -> Result<()> {
     Ok(())
 }
 
+/// The `domain.open` list (`x-`, `x+`, `y-`, `y+`, `z-`, `z+`) as the solver's flags, in
+/// that order; `run` and `enhance` both read it here.
+pub fn open_sides<S: AsRef<str>>(sides: &[S]) -> Result<[bool; 6]> {
+    let mut open = [false; 6];
+    for (i, s) in sides.iter().enumerate() {
+        let s = s.as_ref();
+        let k = ["x-", "x+", "y-", "y+", "z-", "z+"]
+            .iter()
+            .position(|n| *n == s)
+            .ok_or_else(|| {
+                key_err(
+                    &format!("domain.open[{i}]"),
+                    format!("`{s}` is not a side (x-, x+, y-, y+, z-, z+)"),
+                )
+            })?;
+        open[k] = true;
+    }
+    Ok(open)
+}
+
 fn key_err(key: &str, msg: impl std::fmt::Display) -> anyhow::Error {
     anyhow!("{key}: {msg}")
 }
@@ -619,19 +639,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
     if total > 1 << 28 {
         bail!("domain.cells: {total} cells is more than this tool allows (2^28)");
     }
-    let mut open = [false; 6];
-    for (i, s) in f.domain.open.iter().enumerate() {
-        let k = ["x-", "x+", "y-", "y+", "z-", "z+"]
-            .iter()
-            .position(|n| n == s)
-            .ok_or_else(|| {
-                key_err(
-                    &format!("domain.open[{i}]"),
-                    format!("`{s}` is not a side (x-, x+, y-, y+, z-, z+)"),
-                )
-            })?;
-        open[k] = true;
-    }
+    let open = open_sides(&f.domain.open)?;
     let gravity = finite3(
         "domain.gravity",
         f.domain.gravity.unwrap_or([0.0, -9.81, 0.0]),
@@ -962,6 +970,8 @@ mod tests {
         }
         let d = load("dam-break", &[]).unwrap();
         assert_eq!(d.flip.grid.cells(), [96, 64, 48]);
+        // Open at the top only (x-, x+, y-, y+, z-, z+): the wall jets leave, nothing else.
+        assert_eq!(d.flip.open, [false, false, false, true, false, false]);
         assert_eq!((d.capture.width, d.capture.height), (288, 144));
         assert_eq!(d.layers, 4);
         let w = load("waterfall", &[]).unwrap();

@@ -76,7 +76,7 @@ fn enhance_reproduces_run_from_its_fluid_files() {
         "--set",
         "output.heatmap_every=0",
     ];
-    // 1. The run's own settings (its domain; its bulk count (4/3)π(3 d_p)³·8/dx³ = 216):
+    // 1. The run's own settings (its domain and open top; its bulk count (4/3)π(3 d_p)³·8/dx³ = 216):
     // the same capture, analysis, random numbers and fluid, so the same particles.
     let same = t.path().join("same");
     let mut b = vec![
@@ -87,7 +87,13 @@ fn enhance_reproduces_run_from_its_fluid_files() {
         "0,0,0,1.5,1,0.75",
     ];
     b.extend_from_slice(&common);
-    b.extend_from_slice(&["--set", "diffuse.bulk_count=216"]);
+    // …and its open top (the preset's `domain.open`).
+    b.extend_from_slice(&[
+        "--set",
+        "diffuse.bulk_count=216",
+        "--set",
+        "domain.open=[\"y+\"]",
+    ]);
     ok(&b);
     let (sr, se) = (stats(&run), stats(&same));
     assert_eq!(sr.len(), 45);

@@ -51,14 +51,14 @@ fn reduced_run(out: &Path, extra: &[&str]) -> Vec<serde_json::Value> {
 }
 
 #[test]
-fn breaking_dam_emits_and_tiny_pool_counts_drops() {
+fn a_pool_of_one_steps_seeds_counts_its_drops() {
+    // The reduced dam break with a pool of one step's seeds over its first impact (the
+    // front reaches the far wall near frame 25 at this size): drops are counted, never
+    // written. (That the default pool makes whitewater and drops none is whitewater.rs's.)
     let t = tempfile::tempdir().unwrap();
-    let s = reduced_run(&t.path().join("db"), &[]);
-    let total: u64 = s.iter().map(diffuse_total).max().unwrap();
-    assert!(total > 0, "a breaking dam must make whitewater");
-    // The same run with a pool of one step's seeds: drops are counted, never written.
-    let s2 = reduced_run(
+    let s2 = half_dam_break(
         &t.path().join("tiny"),
+        40,
         &[
             "--set",
             "diffuse.n_max=0",
@@ -104,7 +104,6 @@ fn whitewater_is_invariant_to_scene_size_and_step() {
             "time.max_dt=0.008",
         ],
     );
-    let c = reduced_run(&t.path().join("dt4"), &["--set", "time.max_dt=0.001"]);
     let lx = 1.5;
     let reach = a
         .iter()
@@ -124,6 +123,12 @@ fn whitewater_is_invariant_to_scene_size_and_step() {
     // A quarter of the step changes the FLIP flow itself (the late waves break
     // differently), so the step is compared over the first impact: the whitewater summed
     // over its 15 frames.
+    // The quarter-step run stops after those frames (it costs four times the steps).
+    let c = half_dam_break(
+        &t.path().join("dt4"),
+        (hit + 15) as u32,
+        &["--set", "time.max_dt=0.001"],
+    );
     let sum = |s: &[serde_json::Value]| s[hit..hit + 15].iter().map(diffuse_total).sum::<u64>();
     let (sa, sc) = (sum(&a), sum(&c));
     let rc = (sc as f64 - sa as f64).abs() / sa as f64;

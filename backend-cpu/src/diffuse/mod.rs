@@ -17,6 +17,7 @@
 //!         camera_y: 1.0,
 //!     },
 //!     particle_diameter: 1.5 / 288.0,
+//!     open: [false; 6],
 //! };
 //! let mut system = DiffuseSystem::new(DiffuseConfig::default(), geometry)?;
 //! let layers = [LayerView { depth_world: depth, velocity: vel, y }];
@@ -173,6 +174,9 @@ pub struct SceneGeometry {
     pub grid: ProjectedGrid,
     /// d_p, world units.
     pub particle_diameter: f32,
+    /// Sides of the domain that are open (x−, x+, y−, y+, z−, z+, as the FLIP solver's
+    /// `open`): a diffuse particle that crosses one is removed, as the fluid is.
+    pub open: [bool; 6],
 }
 
 /// One step's input.
@@ -309,7 +313,8 @@ impl DiffuseSystem {
                 tau,
                 geometry.domain,
                 config.restitution,
-            ),
+            )
+            .with_open_sides(geometry.open),
             pool: DiffusePool::with_capacity(capacity)?,
             grid: FluidGrid::new(radius)?,
             samples: Vec::new(),

@@ -33,6 +33,7 @@ pub fn geometry(s: f32, w: u32, h: u32) -> SceneGeometry {
             camera_y: 0.5 * s,
         },
         particle_diameter: DP * s,
+        open: [false; 6],
     }
 }
 
