@@ -54,6 +54,21 @@ enum Cmd {
     Render(render::RenderArgs),
 }
 
+/// Clap's error text up to its usage block, on one line.
+fn one_line(text: &str) -> String {
+    let parts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.starts_with("Usage:"))
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .collect();
+    if parts.is_empty() {
+        "error: invalid arguments".to_string()
+    } else {
+        parts.join(" ")
+    }
+}
+
 fn main() {
     // Before any other thread: large buffers go back to the system when freed, and an
     // interrupted command removes its partial outputs.
@@ -71,12 +86,10 @@ fn main() {
             ) {
                 e.exit();
             }
-            // One line, as for every other error (clap's usage block is one `--help` away).
-            let text = e.render().to_string();
-            eprintln!(
-                "{} (see --help)",
-                text.lines().next().unwrap_or("invalid arguments")
-            );
+            // One line, as for every other error, with all that clap says before its usage
+            // block (the missing arguments' names, "a similar … exists"); the usage block
+            // is one `--help` away.
+            eprintln!("{} (see --help)", one_line(&e.render().to_string()));
             std::process::exit(2);
         }
     };

@@ -149,3 +149,47 @@ fn scene_bad_values_are_named() {
     bad(GOOD, &["--frames", "0"], &["--frames"]);
     bad(GOOD, &["--set", "nonsense"], &["--set"]);
 }
+
+/// A command-line mistake is one line that keeps what clap says: the names of the missing
+/// arguments, the subcommand it meant, the file that is not there. Exit 2, as clap's own.
+#[test]
+fn command_line_errors_keep_clap_s_details_on_one_line() {
+    let t = tempfile::tempdir().unwrap();
+    let missing = t.path().join("no_such_scene.toml");
+    for (args, needles) in [
+        (
+            vec!["enhanse"],
+            vec!["unrecognized subcommand 'enhanse'", "'enhance'"],
+        ),
+        (
+            vec!["enhance", "--output", "x"],
+            vec!["required arguments", "--particles", "--particle-diameter"],
+        ),
+        (
+            vec!["run", "--frmes", "3", "dam-break"],
+            vec!["'--frmes'", "--frames"],
+        ),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_spindrift"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(
+            err.trim().lines().count(),
+            1,
+            "{args:?}: not one line: {err}"
+        );
+        assert!(err.starts_with("error:"), "{err}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
+        }
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_spindrift"))
+        .args(["run", missing.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("not found"), "{err}");
+}
