@@ -406,23 +406,111 @@ where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     let out = OutputDir::prepare(out_dir, force)?;
+    let (frames, name) = (pipe.scene().frames, pipe.scene().name.clone());
+    eprintln!(
+        "spindrift run {name}: {frames} frames into {}",
+        out_dir.display()
+    );
     let mut done = 0;
+    let start = Instant::now();
     match write_frames(pipe, out_dir, &mut done) {
-        Ok(()) => out.finish(),
+        Ok(summary) => {
+            out.finish()?;
+            println!("{}", summary.report(out_dir, start.elapsed().as_secs_f64()));
+            Ok(())
+        }
         Err(e) => Err(out.abandon(e, done)),
     }
+}
+
+/// What a finished run says it did (printed on stdout).
+#[derive(Default)]
+struct RunSummary {
+    frames: u32,
+    fluid: usize,
+    left_domain: u64,
+    peak_alive: u64,
+    peak_frame: u32,
+    last: DiffuseCounts,
+    born: DiffuseCounts,
+    dropped: u64,
+    diffuse: bool,
+}
+
+impl RunSummary {
+    fn push(&mut self, s: &FrameStats) {
+        self.frames += 1;
+        self.fluid = s.fluid_particles;
+        self.left_domain = s.left_domain;
+        let alive = s.diffuse.spray + s.diffuse.foam + s.diffuse.bubble;
+        if alive > self.peak_alive {
+            (self.peak_alive, self.peak_frame) = (alive, s.frame);
+        }
+        self.last = s.diffuse;
+        self.born.spray += s.born.spray;
+        self.born.foam += s.born.foam;
+        self.born.bubble += s.born.bubble;
+        self.dropped += s.dropped_seeds;
+        self.diffuse |= s.diffuse_backend.is_some();
+    }
+
+    /// Lines: the time, the fluid, the whitewater, and each kind of file written.
+    fn report(&self, dir: &Path, secs: f64) -> String {
+        let mut out = format!(
+            "done: {} frames in {:.1} s ({:.2} s per frame); {} fluid particles at the end",
+            self.frames,
+            secs,
+            secs / self.frames.max(1) as f64,
+            self.fluid
+        );
+        if self.left_domain > 0 {
+            out += &format!(", {} left through open sides", self.left_domain);
+        }
+        if self.diffuse {
+            let (l, b) = (&self.last, &self.born);
+            out += &format!(
+                "\nwhitewater: most alive {} (frame {}); at the end {} spray, {} foam, {} bubbles; born {} spray, {} foam, {} bubbles; {} seeds dropped",
+                self.peak_alive, self.peak_frame, l.spray, l.foam, l.bubble, b.spray, b.foam,
+                b.bubble, self.dropped
+            );
+        }
+        out += &format!("\nwrote {}:", dir.display());
+        for (what, n) in written_files(dir) {
+            out += &format!("\n  {what}: {n}");
+        }
+        out
+    }
+}
+
+/// The kinds of file in `dir` (`fluid_*.ply`, `preview_*.png`, …) and how many of each.
+fn written_files(dir: &Path) -> Vec<(String, usize)> {
+    let mut kinds: std::collections::BTreeMap<String, usize> = Default::default();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        // `depth_L0_0030.png` → `depth_L0_*.png`; `stats.jsonl` stays itself.
+        let kind = match (name.rfind('_'), name.rfind('.')) {
+            (Some(u), Some(d)) if u < d && name[u + 1..d].bytes().all(|c| c.is_ascii_digit()) => {
+                format!("{}_*{}", &name[..u], &name[d..])
+            }
+            _ => name,
+        };
+        *kinds.entry(kind).or_default() += 1;
+    }
+    kinds.into_iter().collect()
 }
 
 fn write_frames<B: AnalysisBackend>(
     mut pipe: Pipeline<B>,
     out_dir: &Path,
     done: &mut u32,
-) -> Result<()>
+) -> Result<RunSummary>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     let frames = pipe.scene().frames;
     let bar = progress_bar(frames as u64);
+    let mut lines = ProgressLines::new(frames);
+    let mut summary = RunSummary::default();
     let mut log = StatsLog::new(out_dir);
     let mut render = crate::render::RunHook::new(pipe.scene(), out_dir)?;
     for _ in 0..frames {
@@ -461,13 +549,54 @@ where
             fo.stats.fluid_particles, fo.stats.flip
         ));
         bar.inc(1);
+        lines.frame(&fo.stats);
+        summary.push(&fo.stats);
         *done += 1;
     }
     bar.finish_and_clear();
     if let Some(r) = render {
         r.finish()?;
     }
-    Ok(())
+    Ok(summary)
+}
+
+/// Without a terminal (a log, CI, a pipe), a progress line on stderr every
+/// [`ProgressLines::EVERY`] seconds instead of the bar.
+struct ProgressLines {
+    on: bool,
+    frames: u32,
+    start: Instant,
+    last: Instant,
+}
+
+impl ProgressLines {
+    const EVERY: f64 = 5.0;
+
+    fn new(frames: u32) -> Self {
+        use std::io::IsTerminal;
+        let now = Instant::now();
+        Self {
+            on: !std::io::stderr().is_terminal(),
+            frames,
+            start: now,
+            last: now,
+        }
+    }
+
+    fn frame(&mut self, s: &FrameStats) {
+        if !self.on || self.last.elapsed().as_secs_f64() < Self::EVERY {
+            return;
+        }
+        self.last = Instant::now();
+        let alive = s.diffuse.spray + s.diffuse.foam + s.diffuse.bubble;
+        let el = self.start.elapsed().as_secs_f64();
+        let k = s.frame + 1;
+        let eta = el / k as f64 * (self.frames - k.min(self.frames)) as f64;
+        eprintln!(
+            "frame {k}/{} (t = {:.2} s): {} fluid, {alive} diffuse; {el:.0} s elapsed, ~{eta:.0} s left",
+            self.frames, s.time, s.fluid_particles
+        );
+    }
 }
 
 /// A progress bar on stderr, hidden when stderr is not a terminal.

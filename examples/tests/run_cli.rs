@@ -41,6 +41,44 @@ fn run_writes_stats_ply_and_heat_maps() {
         "--set",
         "output.heatmap_every=2",
     ]);
+    // It says what it wrote, where, in what time and how much whitewater.
+    let said = spindrift(&[
+        "run",
+        "dam-break",
+        "--frames",
+        "3",
+        "--output",
+        out.to_str().unwrap(),
+        "--force",
+        "--set",
+        SMALL,
+        "--set",
+        "output.heatmap_every=2",
+    ]);
+    assert!(said.status.success());
+    let (o, e) = (
+        String::from_utf8_lossy(&said.stdout),
+        String::from_utf8_lossy(&said.stderr),
+    );
+    assert!(
+        e.starts_with(&format!(
+            "spindrift run dam-break: 3 frames into {}",
+            out.display()
+        )),
+        "{e}"
+    );
+    assert!(o.starts_with("done: 3 frames in "), "{o}");
+    for needle in [
+        "whitewater: most alive ",
+        &format!("wrote {}:", out.display()),
+        "fluid_*.ply: 3",
+        "diffuse_*.ply: 3",
+        "preview_*.png: 3",
+        "depth_L0_*.png: 2",
+        "stats.jsonl: 1",
+    ] {
+        assert!(o.contains(needle), "`{needle}` not in: {o}");
+    }
     let s = stats(&out);
     assert_eq!(s.len(), 3);
     for (k, line) in s.iter().enumerate() {
