@@ -23,11 +23,35 @@ fn fluid(min: [f32; 3], max: [f32; 3]) -> FluidBox {
 }
 
 /// `particles = seeded + emitted − left − lost` after every frame; returns the counters.
+/// Also: the ids stay unique and below the number of particles ever created, and each id
+/// follows one particle (its move over a frame is within what the flow's speed allows).
 fn run_and_check(s: &mut FlipSolver, frames: u32, closed: bool) {
     let n0 = s.particle_count();
+    let by_id = |s: &FlipSolver| {
+        let mut m = std::collections::HashMap::new();
+        for (&id, p) in s.ids().iter().zip(s.positions()) {
+            assert!(m.insert(id, *p).is_none(), "id {id} twice");
+        }
+        m
+    };
+    let mut before = by_id(s);
+    let mut v_before = s.max_speed();
+    let dt = 1.0 / 60.0;
     for f in 0..frames {
-        s.advance_frame(1.0 / 60.0).unwrap();
+        s.advance_frame(dt).unwrap();
         let c = s.counters();
+        assert_eq!(s.ids().len(), s.particle_count());
+        let now = by_id(s);
+        let reach = 1.5 * v_before.max(s.max_speed()) * dt as f32 + s.grid().dx;
+        for (id, p) in &now {
+            assert!((*id as u64) < c.seeded + c.emitted, "frame {f}: id {id}");
+            if let Some(q) = before.get(id) {
+                let d =
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                assert!(d <= reach, "frame {f}: id {id} jumped {d} (reach {reach})");
+            }
+        }
+        (before, v_before) = (now, s.max_speed());
         let expected = c.seeded + c.emitted - c.left_domain - c.lost_in_solid;
         assert_eq!(s.particle_count() as u64, expected, "frame {f}: {c:?}");
         if closed {

@@ -8,7 +8,7 @@
 //!
 //! Outputs, each written atomically (a temporary name renamed into place):
 //! `stats.jsonl` (one object per frame, rewritten whole after each frame), binary
-//! little-endian `fluid_NNNN.ply` (float x y z vx vy vz), and heat maps per layer
+//! little-endian `fluid_NNNN.ply` (float x y z vx vy vz, uint id), and heat maps per layer
 //! (`depth_L{l}_NNNN.png`, `y_L{l}_NNNN.png`) for the frames `[output]` selects. The scene
 //! is validated and the solver built before the output folder is created: a bad scene
 //! writes nothing.
@@ -326,19 +326,21 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Writes the fluid particles as binary little-endian PLY (float x y z vx vy vz).
-pub fn write_ply(path: &Path, pos: &[[f32; 3]], vel: &[[f32; 3]]) -> Result<()> {
+/// Writes the fluid particles as binary little-endian PLY (float x y z vx vy vz, uint id:
+/// the particle's stable id, the same in every frame).
+pub fn write_ply(path: &Path, pos: &[[f32; 3]], vel: &[[f32; 3]], ids: &[u32]) -> Result<()> {
     write_atomic(path, |f| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
         write!(
             w,
-            "ply\nformat binary_little_endian 1.0\ncomment spindrift fluid particles\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float vx\nproperty float vy\nproperty float vz\nend_header\n",
+            "ply\nformat binary_little_endian 1.0\ncomment spindrift fluid particles\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float vx\nproperty float vy\nproperty float vz\nproperty uint id\nend_header\n",
             pos.len()
         )?;
-        for (p, v) in pos.iter().zip(vel) {
+        for ((p, v), id) in pos.iter().zip(vel).zip(ids) {
             for c in p.iter().chain(v) {
                 w.write_all(&c.to_le_bytes())?;
             }
+            w.write_all(&id.to_le_bytes())?;
         }
         w.flush()?;
         Ok(())
@@ -523,6 +525,7 @@ where
                 &out_dir.join(format!("fluid_{f:04}.ply")),
                 pipe.solver().positions(),
                 pipe.solver().velocities(),
+                pipe.solver().ids(),
             )?;
         }
         if let Some(sys) = pipe.diffuse() {

@@ -184,12 +184,13 @@ fn enhance_reproduces_run_from_its_fluid_files() {
 fn read_run_ply(path: &Path) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
     let b = std::fs::read(path).unwrap();
     let end = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    // x y z vx vy vz (float) and the uint id.
     let f: Vec<f32> = b[end..]
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
         .collect();
-    let p = f.chunks_exact(6).map(|r| [r[0], r[1], r[2]]).collect();
-    let v = f.chunks_exact(6).map(|r| [r[3], r[4], r[5]]).collect();
+    let p = f.chunks_exact(7).map(|r| [r[0], r[1], r[2]]).collect();
+    let v = f.chunks_exact(7).map(|r| [r[3], r[4], r[5]]).collect();
     (p, v)
 }
 

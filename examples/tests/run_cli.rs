@@ -14,6 +14,10 @@ fn ply(path: &Path) -> (usize, usize) {
     for p in ["x", "y", "z", "vx", "vy", "vz"] {
         assert!(head.contains(&format!("property float {p}\n")), "{head}");
     }
+    assert!(
+        head.contains("property uint id\n") == head.contains("fluid particles"),
+        "{head}"
+    );
     let n: usize = head
         .lines()
         .find_map(|l| l.strip_prefix("element vertex "))
@@ -127,7 +131,15 @@ fn run_writes_stats_ply_and_heat_maps() {
         assert!((t - (k + 1) as f64 / 60.0).abs() < 1e-5, "time {t}");
         let (n, bytes) = ply(&out.join(format!("fluid_{k:04}.ply")));
         assert_eq!(n as u64, line["fluid_particles"].as_u64().unwrap());
-        assert_eq!(bytes, 24 * n);
+        assert_eq!(bytes, 28 * n);
+        // The ids: in a closed tank without emitters, each frame holds 0..n once.
+        let b = std::fs::read(out.join(format!("fluid_{k:04}.ply"))).unwrap();
+        let mut ids: Vec<u32> = b[b.len() - bytes..]
+            .chunks_exact(28)
+            .map(|r| u32::from_le_bytes(r[24..28].try_into().unwrap()))
+            .collect();
+        ids.sort_unstable();
+        assert!(ids.iter().enumerate().all(|(i, &id)| id == i as u32));
     }
     // 18×36 cells of column at 1/4 the resolution: 4.5 × 9 cells.
     assert!(s[0]["fluid_particles"].as_u64().unwrap() > 2000);

@@ -388,6 +388,9 @@ pub struct FlipSolver {
     emit_stream: u32,
     pos: Vec<[f32; 3]>,
     vel: Vec<[f32; 3]>,
+    /// Per particle, the order in which it was created (kept through every sort).
+    ids: Vec<u32>,
+    next_id: u32,
     counters: ParticleCounters,
     u: [Vec<f32>; 3],
     u_old: [Vec<f32>; 3],
@@ -488,6 +491,8 @@ impl FlipSolver {
             emit_stream: 0,
             pos: Vec::new(),
             vel: Vec::new(),
+            ids: Vec::new(),
+            next_id: 0,
             counters: ParticleCounters::default(),
             u: [zeros(0), zeros(1), zeros(2)],
             u_old: [zeros(0), zeros(1), zeros(2)],
@@ -575,6 +580,7 @@ impl FlipSolver {
                         }
                         self.pos.push(p);
                         self.vel.push(b.velocity);
+                        self.push_id();
                     }
                 }
             }
@@ -600,6 +606,9 @@ impl FlipSolver {
         }
         self.pos.extend_from_slice(pos);
         self.vel.extend_from_slice(vel);
+        for _ in pos {
+            self.push_id();
+        }
         self.counters.seeded += pos.len() as u64;
         Ok(())
     }
@@ -632,6 +641,18 @@ impl FlipSolver {
     /// Particle velocities, in the order of [`Self::positions`].
     pub fn velocities(&self) -> &[[f32; 3]] {
         &self.vel
+    }
+    /// A stable id per particle, in the order of [`Self::positions`]: the order in which
+    /// the particle was created (seeded, added or emitted; 0, 1, 2, …, wrapping after
+    /// 2³²), the same from frame to frame while the particles are re-sorted by cell, so
+    /// that a renderer can follow each one (motion blur, trails).
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
+    }
+
+    fn push_id(&mut self) {
+        self.ids.push(self.next_id);
+        self.next_id = self.next_id.wrapping_add(1);
     }
     /// Number of fluid particles.
     pub fn particle_count(&self) -> usize {
@@ -849,6 +870,7 @@ impl FlipSolver {
             &self.cfg.grid,
             &mut self.pos,
             &mut self.vel,
+            &mut self.ids,
             &mut self.keys,
             &mut self.cell_start,
             &mut self.perm,
@@ -1029,6 +1051,8 @@ impl FlipSolver {
                         );
                         self.pos.push(p);
                         self.vel.push(es.e.velocity);
+                        self.ids.push(self.next_id);
+                        self.next_id = self.next_id.wrapping_add(1);
                         added += 1;
                     }
                 }
@@ -1199,11 +1223,13 @@ impl FlipSolver {
                 if self.flags[r] != LEFT && self.flags[r] != LOST {
                     self.pos[w] = self.pos[r];
                     self.vel[w] = self.vel[r];
+                    self.ids[w] = self.ids[r];
                     w += 1;
                 }
             }
             self.pos.truncate(w);
             self.vel.truncate(w);
+            self.ids.truncate(w);
         }
         (left, lost, pushed)
     }

@@ -14,11 +14,12 @@ pub(crate) const SLAB: u32 = 6;
 
 /// Counting sort of particles by cell (stable: equal cells keep their order). Fills
 /// `cell_start` (cell c's particles are `cell_start[c]..cell_start[c+1]`) and reorders
-/// `pos` and `vel`.
+/// `pos`, `vel` and `ids` alike.
 pub(crate) fn sort_by_cell(
     g: &MacGrid,
     pos: &mut Vec<[f32; 3]>,
     vel: &mut Vec<[f32; 3]>,
+    ids: &mut Vec<u32>,
     keys: &mut Vec<u32>,
     cell_start: &mut Vec<u32>,
     perm: &mut Vec<u32>,
@@ -53,6 +54,11 @@ pub(crate) fn sort_by_cell(
             .for_each(|(t, &p)| *t = arr[p as usize]);
         core::mem::swap(arr, tmp);
     }
+    // The keys are spent: they take the permuted ids and swap places with them.
+    keys.par_iter_mut()
+        .zip(perm.par_iter())
+        .for_each(|(k, &p)| *k = ids[p as usize]);
+    core::mem::swap(ids, keys);
 }
 
 /// Per-slab accumulators of (Σ w·v, Σ w) for the three components.
