@@ -15,6 +15,9 @@ pub(crate) const SLAB: u32 = 6;
 /// Counting sort of particles by cell (stable: equal cells keep their order). Fills
 /// `cell_start` (cell c's particles are `cell_start[c]..cell_start[c+1]`) and reorders
 /// `pos`, `vel` and `ids` alike.
+// The three particle arrays it reorders and the four buffers it fills are the solver's own
+// fields, passed apart so that each borrow is separate.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn sort_by_cell(
     g: &MacGrid,
     pos: &mut Vec<[f32; 3]>,
