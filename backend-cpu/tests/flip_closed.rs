@@ -42,7 +42,7 @@ fn run_and_check(s: &mut FlipSolver, frames: u32, closed: bool) {
         let c = s.counters();
         assert_eq!(s.ids().len(), s.particle_count());
         let now = by_id(s);
-        let reach = 1.5 * v_before.max(s.max_speed()) * dt as f32 + s.grid().dx;
+        let reach = 1.5 * v_before.max(s.max_speed()) * dt + s.grid().dx;
         for (id, p) in &now {
             assert!((*id as u64) < c.seeded + c.emitted, "frame {f}: id {id}");
             if let Some(q) = before.get(id) {
