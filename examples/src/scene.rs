@@ -303,6 +303,9 @@ pub struct DiffuseDef {
     pub speed_max: f32,
     /// No emission in gaps between layers wider than this (particle diameters).
     pub max_gap: f32,
+    /// Classification radius in particle diameters (3; 0.5 to 10): spray has fewer than
+    /// 1/5 of the bulk's fluid neighbours within it, bubbles more than 2/3.
+    pub classify_radius: f32,
 }
 
 impl DiffuseDef {
@@ -325,6 +328,13 @@ impl DiffuseDef {
         c.seeding.speed_min = self.speed_min;
         c.seeding.speed_max = self.speed_max;
         c.seeding.max_gap = self.max_gap;
+        if !(0.5..=10.0).contains(&self.classify_radius) {
+            bail!(
+                "diffuse.classify_radius = {}: must be from 0.5 to 10 (particle diameters)",
+                self.classify_radius
+            );
+        }
+        c.classify_radius = self.classify_radius;
         c.drag = match self.drag.as_str() {
             "exact" => DragModel::Rate {
                 c_d: self.drag_coefficient,
@@ -354,6 +364,7 @@ impl Default for DiffuseDef {
             speed_min: c.seeding.speed_min,
             speed_max: c.seeding.speed_max,
             max_gap: c.seeding.max_gap,
+            classify_radius: c.classify_radius,
         }
     }
 }

@@ -181,6 +181,15 @@ fn substep_and_iteration_counts_are_capped_up_front() {
         ("diffuse.n_seed=0", &["diffuse.n_seed = 0", "1 to 256"][..]),
         ("diffuse.rate=1e6", &["rate = 1e6", "substeps", "1000"][..]),
         ("diffuse.rate=1e30", &["rate = 1e30", "1000"][..]),
+        // The neighbour grid's cells come from the radius: a tiny one is refused up front.
+        (
+            "diffuse.classify_radius=0.001",
+            &["diffuse.classify_radius = 0.001", "0.5 to 10"][..],
+        ),
+        (
+            "diffuse.classify_radius=nan",
+            &["classify_radius = NaN"][..],
+        ),
         (
             "diffuse.emission=[1e30, 1, 1]",
             &["emission = [1e30", "1000"][..],
