@@ -58,8 +58,12 @@ pub struct TableRow {
     pub an: f64,
     /// DP (None: not run).
     pub dp: Option<f64>,
-    /// Capture, peeling, readback and bookkeeping: the frame minus the stages above.
-    pub other: f64,
+    /// CAP: depth and velocity capture and peeling of all layers (not a column of the
+    /// paper, whose "Other" held it).
+    pub cap: f64,
+    /// Other, as the paper names it: the solid work (boundaries, solid velocities; the
+    /// paper's deformable solids and coupling). None: a scene without solids.
+    pub other: Option<f64>,
     /// #D.
     pub layers: usize,
     /// λ in particle diameters (None for #D = 1).
@@ -85,6 +89,7 @@ where
 {
     let name = scene.name.clone();
     let multi = scene.layers > 1;
+    let solids = !scene.solids.is_empty();
     let diffuse = scene.diffuse_enabled;
     let row0 = TableRow {
         scene: name.clone(),
@@ -95,7 +100,8 @@ where
         flip: 0.0,
         an: 0.0,
         dp: None,
-        other: 0.0,
+        cap: 0.0,
+        other: None,
         layers: scene.layers,
         lambda: multi.then_some(scene.lambda / scene.particle_diameter),
         and_: None,
@@ -141,12 +147,6 @@ where
         }
     }
     let med = |f: &dyn Fn(&FrameStats) -> f64| median(stats.iter().map(|(s, _)| f(s)).collect());
-    let other = median(
-        stats
-            .iter()
-            .map(|(s, t)| (t - s.flip - if multi { s.and_ } else { s.an } - s.anl - s.dp).max(0.0))
-            .collect(),
-    );
     Ok(TableRow {
         fp: med(&|s| s.fluid_particles as f64) as usize,
         dpm: stats
@@ -154,10 +154,12 @@ where
             .map(|(s, _)| s.diffuse.spray + s.diffuse.foam + s.diffuse.bubble)
             .max()
             .unwrap_or(0),
-        flip: med(&|s| s.flip),
+        // FLIP without the solid work, which is Other.
+        flip: med(&|s| s.flip - s.flip_stages.solids),
         an: med(&|s| s.an),
         dp: diffuse.then(|| med(&|s| s.dp)),
-        other,
+        cap: med(&|s| s.capture + s.peel),
+        other: solids.then(|| med(&|s| s.flip_stages.solids)),
         and_: multi.then(|| med(&|s| s.and_)),
         anl: multi.then(|| med(&|s| s.anl)),
         dpp: (multi && diffuse).then(|| med(&|s| s.dpp)),
@@ -184,7 +186,7 @@ fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs) -> Result<Tab
     }
 }
 
-const HEADER: [&str; 15] = [
+const HEADER: [&str; 16] = [
     "scene",
     "#FP",
     "GR",
@@ -194,6 +196,7 @@ const HEADER: [&str; 15] = [
     "FLIP",
     "AN",
     "DP",
+    "CAP",
     "Other",
     "#D",
     "λ/d_p",
@@ -225,7 +228,8 @@ fn cells(r: &TableRow) -> Vec<String> {
         format!("{:.1}", r.flip),
         format!("{:.2}", r.an),
         o(r.dp),
-        format!("{:.2}", r.other),
+        format!("{:.2}", r.cap),
+        o(r.other),
         r.layers.to_string(),
         r.lambda.map_or("–".to_string(), |v| format!("{v:.1}")),
         o(r.and_),

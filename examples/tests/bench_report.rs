@@ -51,6 +51,7 @@ fn table1_reports_every_stage_the_scene_runs() {
             "FLIP",
             "AN",
             "DP",
+            "CAP",
             "Other",
             "#D",
             "λ/d_p",
@@ -67,8 +68,10 @@ fn table1_reports_every_stage_the_scene_runs() {
     assert_eq!(col("#D"), "4");
     assert_eq!(col("paper #DPM"), "108.2k");
     assert_eq!(col("λ/d_p"), "3.0");
-    // #D = 4 with whitewater: every stage ran and took time.
-    for stage in ["FLIP", "AN", "DP", "AND", "ANL", "DPP"] {
+    // The dam break has no solids: the paper's Other (solid work) did not run.
+    assert_eq!(col("Other"), "–");
+    // #D = 4 with whitewater: every stage ran and took time, capture and peeling too.
+    for stage in ["FLIP", "AN", "DP", "CAP", "AND", "ANL", "DPP"] {
         let v: f64 = col(stage)
             .parse()
             .unwrap_or_else(|_| panic!("{stage}: {}", col(stage)));
@@ -101,8 +104,27 @@ fn table1_marks_stages_a_single_layer_scene_does_not_run() {
         .find(|l| l.trim_start().starts_with("dam-break"))
         .unwrap();
     let cells: Vec<&str> = row.split_whitespace().collect();
-    // DP, λ, AND, ANL, DPP are not run: printed as dashes.
-    assert_eq!(cells.iter().filter(|c| **c == "–").count(), 5, "{row}");
+    // DP, Other (no solids), λ, AND, ANL, DPP are not run: printed as dashes.
+    assert_eq!(cells.iter().filter(|c| **c == "–").count(), 6, "{row}");
+    // The interaction's moving sphere is solid work: Other is a time (column 11 of 16).
+    let out = ok(&[
+        "bench",
+        "--presets",
+        "interaction",
+        "--set",
+        SMALL,
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+    ]);
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("interaction"))
+        .unwrap();
+    let cells: Vec<&str> = row.split_whitespace().collect();
+    let other: f64 = cells[10].parse().unwrap_or_else(|_| panic!("Other: {row}"));
+    assert!(other > 0.0, "{row}");
 }
 
 #[test]
