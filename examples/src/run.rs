@@ -409,7 +409,8 @@ where
 {
     let out = OutputDir::prepare(out_dir, force)?;
     let (frames, name) = (pipe.scene().frames, pipe.scene().name.clone());
-    eprintln!(
+    // What it does goes to stdout, so that stderr holds nothing but an error's one line.
+    println!(
         "spindrift run {name}: {frames} frames into {}",
         out_dir.display()
     );
@@ -563,7 +564,7 @@ where
     Ok(summary)
 }
 
-/// Without a terminal (a log, CI, a pipe), a progress line on stderr every
+/// Without a terminal on stderr (a log, CI, a pipe), a progress line on stdout every
 /// [`ProgressLines::EVERY`] seconds instead of the bar.
 struct ProgressLines {
     on: bool,
@@ -595,7 +596,7 @@ impl ProgressLines {
         let el = self.start.elapsed().as_secs_f64();
         let k = s.frame + 1;
         let eta = el / k as f64 * (self.frames - k.min(self.frames)) as f64;
-        eprintln!(
+        println!(
             "frame {k}/{} (t = {:.2} s): {} fluid, {alive} diffuse; {el:.0} s elapsed, ~{eta:.0} s left",
             self.frames, s.time, s.fluid_particles
         );

@@ -64,14 +64,18 @@ fn run_writes_stats_ply_and_heat_maps() {
         String::from_utf8_lossy(&said.stdout),
         String::from_utf8_lossy(&said.stderr),
     );
-    assert!(
-        e.starts_with(&format!(
-            "spindrift run dam-break: 3 frames into {}",
-            out.display()
-        )),
-        "{e}"
+    // stdout says it all; stderr stays empty (it is for an error's one line).
+    assert!(e.is_empty(), "{e}");
+    let mut lines = o.lines();
+    assert_eq!(
+        lines.next(),
+        Some(format!("spindrift run dam-break: 3 frames into {}", out.display()).as_str()),
+        "{o}"
     );
-    assert!(o.starts_with("done: 3 frames in "), "{o}");
+    assert!(
+        lines.next().unwrap().starts_with("done: 3 frames in "),
+        "{o}"
+    );
     for needle in [
         "whitewater: most alive ",
         &format!("wrote {}:", out.display()),
