@@ -12,6 +12,10 @@
 //! (`depth_L{l}_NNNN.png`, `y_L{l}_NNNN.png`) for the frames `[output]` selects. The scene
 //! is validated and the solver built before the output folder is created: a bad scene
 //! writes nothing.
+//!
+//! (Over 600 lines: the `Pipeline` of one frame and the `run` command's driver with its
+//! progress and end-of-run summary; moving the `Pipeline` into a library crate is issue 13's
+//! work.)
 
 use crate::backend::BackendChoice;
 use crate::enhancer::{

@@ -82,49 +82,32 @@ fn table1_reports_every_stage_the_scene_runs() {
     assert!(and_ >= an, "AND {and_} < AN {an}");
 }
 
+/// The cells of `preset`'s row in a one-frame Table 1 at 24×16×12 with `sets`.
+fn table1_row(preset: &str, sets: &[&str]) -> Vec<String> {
+    let mut a = vec!["bench", "--presets", preset, "--set", SMALL];
+    for s in sets {
+        a.extend(["--set", s]);
+    }
+    a.extend(["--frames", "1", "--warmup", "0"]);
+    let out = ok(&a);
+    let row = out
+        .lines()
+        .find(|l| l.trim_start().starts_with(preset))
+        .unwrap_or_else(|| panic!("no {preset} row: {out}"));
+    row.split_whitespace().map(str::to_string).collect()
+}
+
 #[test]
 fn table1_marks_stages_a_single_layer_scene_does_not_run() {
-    let out = ok(&[
-        "bench",
-        "--presets",
-        "dam-break",
-        "--set",
-        SMALL,
-        "--set",
-        "analysis.layers=1",
-        "--set",
-        "diffuse.enabled=false",
-        "--frames",
-        "1",
-        "--warmup",
-        "0",
-    ]);
-    let row = out
-        .lines()
-        .find(|l| l.trim_start().starts_with("dam-break"))
-        .unwrap();
-    let cells: Vec<&str> = row.split_whitespace().collect();
+    let cells = table1_row("dam-break", &["analysis.layers=1", "diffuse.enabled=false"]);
     // DP, Other (no solids), λ, AND, ANL, DPP are not run: printed as dashes.
-    assert_eq!(cells.iter().filter(|c| **c == "–").count(), 6, "{row}");
+    assert_eq!(cells.iter().filter(|c| *c == "–").count(), 6, "{cells:?}");
     // The interaction's moving sphere is solid work: Other is a time (column 11 of 16).
-    let out = ok(&[
-        "bench",
-        "--presets",
-        "interaction",
-        "--set",
-        SMALL,
-        "--frames",
-        "1",
-        "--warmup",
-        "0",
-    ]);
-    let row = out
-        .lines()
-        .find(|l| l.trim_start().starts_with("interaction"))
-        .unwrap();
-    let cells: Vec<&str> = row.split_whitespace().collect();
-    let other: f64 = cells[10].parse().unwrap_or_else(|_| panic!("Other: {row}"));
-    assert!(other > 0.0, "{row}");
+    let cells = table1_row("interaction", &[]);
+    let other: f64 = cells[10]
+        .parse()
+        .unwrap_or_else(|_| panic!("Other: {cells:?}"));
+    assert!(other > 0.0, "{cells:?}");
 }
 
 #[test]

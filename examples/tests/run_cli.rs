@@ -33,7 +33,7 @@ const SMALL: &str = "domain.cells=[24, 16, 12]";
 fn run_writes_stats_ply_and_heat_maps() {
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("db");
-    ok(&[
+    let args = [
         "run",
         "dam-break",
         "--frames",
@@ -44,21 +44,10 @@ fn run_writes_stats_ply_and_heat_maps() {
         SMALL,
         "--set",
         "output.heatmap_every=2",
-    ]);
-    // It says what it wrote, where, in what time and how much whitewater.
-    let said = spindrift(&[
-        "run",
-        "dam-break",
-        "--frames",
-        "3",
-        "--output",
-        out.to_str().unwrap(),
-        "--force",
-        "--set",
-        SMALL,
-        "--set",
-        "output.heatmap_every=2",
-    ]);
+    ];
+    ok(&args);
+    // It says what it wrote, where, in what time and how much whitewater (rerun with --force).
+    let said = spindrift(&[&args[..], &["--force"]].concat());
     assert!(said.status.success());
     let (o, e) = (
         String::from_utf8_lossy(&said.stdout),
