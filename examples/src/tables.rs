@@ -110,19 +110,17 @@ where
     };
     let mut p = Pipeline::with_backend(scene, b)?;
     prepare(&mut p)?;
-    let mut stats: Vec<(FrameStats, f64)> = Vec::new();
+    let mut stats: Vec<FrameStats> = Vec::new();
     for k in 0..a.warmup + a.frames {
-        let t = Instant::now();
         let fo = p.step_frame()?;
-        let total = t.elapsed().as_secs_f64() * 1e3;
         eprint!("\r{name}: frame {k}   ");
         if k >= a.warmup {
-            stats.push((fo.stats, total));
+            stats.push(fo.stats);
         }
     }
     eprintln!();
     // Every stage reported must have run in every timed frame.
-    for (s, _) in &stats {
+    for s in &stats {
         let check = |stage: &str, ms: f64| -> Result<()> {
             if ms > 0.0 {
                 Ok(())
@@ -146,12 +144,12 @@ where
             }
         }
     }
-    let med = |f: &dyn Fn(&FrameStats) -> f64| median(stats.iter().map(|(s, _)| f(s)).collect());
+    let med = |f: &dyn Fn(&FrameStats) -> f64| median(stats.iter().map(f).collect());
     Ok(TableRow {
         fp: med(&|s| s.fluid_particles as f64) as usize,
         dpm: stats
             .iter()
-            .map(|(s, _)| s.diffuse.spray + s.diffuse.foam + s.diffuse.bubble)
+            .map(|s| s.diffuse.spray + s.diffuse.foam + s.diffuse.bubble)
             .max()
             .unwrap_or(0),
         // FLIP without the solid work, which is Other.
