@@ -273,6 +273,43 @@ pub fn speed_length(width: f32) -> f32 {
     width / REFERENCE_WIDTH_DP
 }
 
+/// The fluid count of a node at the presets' resolution (96 cells across, three pixels a
+/// cell, 8 particles a cell): `(s/d_p)²·(L/d_p)` ≈ 32 there. [`node_weight`] is relative to it.
+pub const REFERENCE_NODE_FLUID: f32 = 32.0;
+
+/// The seeding's node weight ([`crate::seeding::SeedParams::node_weight`]): the d_p-cubes of
+/// fluid in a column of one node's footprint (`pixel_size²`) and depth `L = √(width·depth)`
+/// (the captured area's sides, world units), over [`REFERENCE_NODE_FLUID`]. It grows as
+/// 1/d_p at a fixed pixel-to-particle ratio, so a finer grid of one scene makes as many
+/// diffuse particles per fluid particle as a coarser one; it is unchanged when a scene is
+/// scaled (every length alike). Every input must be finite and positive.
+pub fn node_weight(
+    pixel_size: f32,
+    particle_diameter: f32,
+    width: f32,
+    depth: f32,
+) -> Result<f32, CoreError> {
+    for (name, v) in [
+        ("pixel_size", pixel_size),
+        ("particle_diameter", particle_diameter),
+        ("width", width),
+        ("depth", depth),
+    ] {
+        crate::error::check_positive(name, v)?;
+    }
+    let s = pixel_size / particle_diameter;
+    let l = libm::sqrtf(width) * libm::sqrtf(depth) / particle_diameter;
+    let w = s * s * l / REFERENCE_NODE_FLUID;
+    if w.is_finite() {
+        Ok(w)
+    } else {
+        Err(CoreError::InvalidParameter {
+            name: "node_weight",
+            value: w as f64,
+        })
+    }
+}
+
 /// Fixed scene scales that make features dimensionless (never per-frame statistics).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SceneScales {
@@ -474,5 +511,35 @@ mod tests {
         // Scaling the scene by 4 doubles it (Froude).
         let big = SceneScales::new(4.0 * dp, 4.0 * dp, 4.0).with_scene_width(4.0 * w);
         assert!((big.v_ref / at(96.0) - 2.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_node_weight_keeps_the_fluid_per_node_and_is_scale_free() {
+        // The dam break at 96 cells: dx = 1.5/96, d_p = 0.6204·dx, three pixels a cell.
+        let at = |cells: f32, scale: f32| {
+            let dx = scale * 1.5 / cells;
+            let dp = dx * (6.0 / (8.0 * core::f32::consts::PI)).powf(1.0 / 3.0);
+            node_weight(dx / 3.0, dp, 1.5 * scale, 0.75 * scale).unwrap()
+        };
+        let w96 = at(96.0, 1.0);
+        assert!((w96 - 1.0).abs() < 0.03, "{w96}");
+        // Twice / half the cells: twice / half the weight (4× / ¼ the nodes).
+        assert!((at(192.0, 1.0) / w96 - 2.0).abs() < 1e-4);
+        assert!((at(48.0, 1.0) / w96 - 0.5).abs() < 1e-4);
+        // Scaled scene: the same weight.
+        assert!((at(96.0, 7.0) / w96 - 1.0).abs() < 1e-4);
+        // Pixels twice as wide: 4× the weight, so a quarter of the nodes emit the same.
+        let dp = 0.01;
+        let a = node_weight(dp, dp, 1.0, 1.0).unwrap();
+        let b = node_weight(2.0 * dp, dp, 1.0, 1.0).unwrap();
+        assert!((b / a - 4.0).abs() < 1e-5);
+        for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+            assert!(node_weight(bad, dp, 1.0, 1.0).is_err());
+            assert!(node_weight(dp, bad, 1.0, 1.0).is_err());
+            assert!(node_weight(dp, dp, bad, 1.0).is_err());
+            assert!(node_weight(dp, dp, 1.0, bad).is_err());
+        }
+        // Overflow is an error, not ∞.
+        assert!(node_weight(1e30, 1e-30, 1e30, 1e30).is_err());
     }
 }

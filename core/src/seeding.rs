@@ -10,7 +10,7 @@
 //! layer still has the thickness of a particle), evaluates `y_All(d_k)` by
 //! [`crate::level::interpolate_column`], and is accepted with probability
 //!
-//! `p_k = min(1, rate · e_c · ρ(y_All(d_k)) · κ(v_f(d_k)) · (dt/τ) / n_seed)`
+//! `p_k = min(1, rate · w · e_c · ρ(y_All(d_k)) · κ(v_f(d_k)) · (dt/τ) / n_seed)`
 //!
 //! (0 where `d_k` lies more than `max_gap` below the layer above it: a gap wider than the
 //! peel thickness is air), with `κ` the kinetic gate ([`kinetic_gate`]): linear in the fluid's kinetic energy
@@ -18,21 +18,32 @@
 //! 4; ℓ = [`SeedParams::speed_length`], the scene's width / 192, or d_p), so water at rest or barely moving emits nothing, whatever its sampling pattern
 //! makes the image features read (Ihmsen et al. 2012 gate their potentials the same way).
 //!
-//! where `rate` is the emission rate per node per unit τ at full criterion and `e_c` the
-//! emission scale of the class `c` the seed has at birth. One uniform `u_k` decides:
+//! where `rate` is the emission rate per node of weight 1 per unit τ at full criterion,
+//! `w` the node weight ([`SeedParams::node_weight`]) and `e_c` the emission scale of the
+//! class `c` the seed has at birth. One uniform `u_k` decides:
 //! accepted iff `u_k < p_k`. Hence at most `n_seed` seeds per node per step, and the
 //! expected number of class-c seeds of a node in one step is
 //!
-//! `E = rate · e_c · (dt/τ) · ⟨ρ·κ⟩_column`   (⟨·⟩: mean along the column).
+//! `E = rate · w · e_c · (dt/τ) · ⟨ρ·κ⟩_column`   (⟨·⟩: mean along the column).
+//!
+//! **Node weight: the amount per fluid particle.** Front ends set `w` =
+//! [`crate::params::node_weight`]: `(s/d_p)²·(L/d_p)/32`, the d_p-cubes of fluid in a
+//! column of the node's footprint `s²` and depth `L = √(Lx·Lz)` (the side of the captured
+//! area), in units of that count at the presets' resolution (96 cells across, three pixels a
+//! cell: ≈ 32). With `w = 1` a finer grid of the same scene has more fluid particles (×8
+//! for twice the cells) but only ×4 the nodes, so the diffuse count per fluid particle fell
+//! as 1/resolution; with `w` it does not, and a change of pixel size alone (×4 the nodes,
+//! ¼ the weight) leaves the amount as it was.
 //!
 //! **Step invariance.** E is proportional to dt, so over a fixed simulated time T the
-//! expected amount is `rate · e_c · ⟨ρ⟩ · T/τ` for any step size — as long as no `p_k`
-//! reaches 1, i.e. `dt ≤ n_seed·τ/(rate·max e_c)` ([`SeedParams::max_invariant_dt`]);
+//! expected amount is `rate · w · e_c · ⟨ρ⟩ · T/τ` for any step size — as long as no `p_k`
+//! reaches 1, i.e. `dt ≤ n_seed·τ/(rate·w·max e_c)` ([`SeedParams::max_invariant_dt`]);
 //! saturated slots are counted so a caller sees when that bound is broken.
 //!
 //! **Scale invariance.** At equal dimensionless time `T̂ = T·√(|g|/L)`, `T/τ =
 //! T̂·√(L/d_p)`, and `L/d_p` is fixed when a scene is scaled with the same cell count
-//! (d_p and the pixels scale with L). So the same number of nodes emits the same amount.
+//! (d_p and the pixels scale with L, so `w` is unchanged). So the same number of nodes
+//! emits the same amount.
 //!
 //! ## Position, velocity, lifetime
 //! * Position: uniform in the node's footprint (the pixel square in x, z) at depth `d_k`:
@@ -183,8 +194,13 @@ impl ProjectedGrid {
 pub struct SeedParams {
     /// Candidate slots per node per step (the paper's `n_seed`).
     pub n_seed: u32,
-    /// Expected seeds per node per unit τ at full criterion and emission scale 1.
+    /// Expected seeds per node of weight 1 per unit τ at full criterion and emission scale 1.
     pub rate: f32,
+    /// The node's weight `w`: every node's emission is multiplied by it. Front ends set
+    /// [`crate::params::node_weight`] of the pixel size, d_p and the captured area, the
+    /// node's share of the fluid (∝ pixel²/d_p³), so the amount per fluid particle does not
+    /// depend on the resolution; 1 (the default) is the plain per-node law.
+    pub node_weight: f32,
     /// Criterion below which nothing is emitted, in [0, 1).
     pub y_min: f32,
     /// Emission scale `e_c` per class, indexed by the class code (spray, foam, bubble).
@@ -216,6 +232,7 @@ impl Default for SeedParams {
         Self {
             n_seed: 4,
             rate: 3.0,
+            node_weight: 1.0,
             y_min: 0.1,
             emission_scale: [1.0; 3],
             lifetime_scale: [10.0; 3],
@@ -234,6 +251,7 @@ impl SeedParams {
     pub fn validate(&self) -> Result<(), CoreError> {
         let nonneg = crate::error::check_nonneg;
         nonneg("rate", self.rate)?;
+        nonneg("node_weight", self.node_weight)?;
         nonneg("column_pad", self.column_pad)?;
         nonneg("jitter", self.jitter)?;
         nonneg("speed_min", self.speed_min)?;
@@ -267,10 +285,10 @@ impl SeedParams {
     }
 
     /// The longest step for which no slot saturates (`p_k < 1` everywhere), so that the
-    /// emitted amount is exactly proportional to dt: `n_seed·τ/(rate·max e_c)` (∞ without
+    /// emitted amount is exactly proportional to dt: `n_seed·τ/(rate·w·max e_c)` (∞ without
     /// emission).
     pub fn max_invariant_dt(&self, particle_diameter: f32, g: f32) -> f32 {
-        let r = self.rate * self.max_emission_scale();
+        let r = self.rate * self.node_weight * self.max_emission_scale();
         if r > 0.0 {
             self.n_seed as f32 * time_scale(particle_diameter, g) / r
         } else {
@@ -290,7 +308,7 @@ pub struct SeedContext {
     pub grid: ProjectedGrid,
     /// Slots per node.
     pub n_seed: u32,
-    /// `rate·(dt/τ)/n_seed`: a slot's acceptance probability per unit ramp and class scale.
+    /// `rate·w·(dt/τ)/n_seed`: a slot's acceptance probability per unit ramp and class scale.
     pub p_unit: f32,
     /// The ramp's threshold.
     pub y_min: f32,
@@ -348,7 +366,7 @@ impl SeedContext {
         let p_unit = if params.n_seed == 0 {
             0.0
         } else {
-            params.rate * (dt / tau) / params.n_seed as f32
+            params.rate * params.node_weight * (dt / tau) / params.n_seed as f32
         };
         let l = params.lifetime_scale;
         let gate_gl = g * if params.speed_length > 0.0 {
@@ -849,6 +867,34 @@ mod tests {
     }
 
     #[test]
+    fn the_node_weight_multiplies_the_acceptance_and_shortens_the_invariant_step() {
+        let one = SeedParams::default();
+        let w = SeedParams {
+            node_weight: 2.5,
+            ..one
+        };
+        let a = SeedContext::new(&one, &grid(2, 2), 0.01, 9.81, 0, 0, 0.002).unwrap();
+        let b = SeedContext::new(&w, &grid(2, 2), 0.01, 9.81, 0, 0, 0.002).unwrap();
+        assert!((b.p_unit / a.p_unit - 2.5).abs() < 1e-6);
+        let (da, db) = (
+            one.max_invariant_dt(0.01, 9.81),
+            w.max_invariant_dt(0.01, 9.81),
+        );
+        assert!((da / db - 2.5).abs() < 1e-5);
+        // At the shorter bound a slot of full criterion just reaches 1.
+        let c = SeedContext::new(&w, &grid(1, 1), 0.01, 9.81, 0, 0, db).unwrap();
+        assert!((c.p_unit * c.max_emission_scale - 1.0).abs() < 1e-6);
+        // Weight 0 emits nothing and never saturates.
+        let off = SeedParams {
+            node_weight: 0.0,
+            ..one
+        };
+        assert_eq!(off.max_invariant_dt(0.01, 9.81), f32::INFINITY);
+        let z = SeedContext::new(&off, &grid(1, 1), 0.01, 9.81, 0, 0, 1.0).unwrap();
+        assert_eq!(z.p_unit, 0.0);
+    }
+
+    #[test]
     fn parameters_are_validated() {
         let bad = [
             SeedParams {
@@ -861,6 +907,14 @@ mod tests {
             },
             SeedParams {
                 emission_scale: [1.0, -1.0, 1.0],
+                ..SeedParams::default()
+            },
+            SeedParams {
+                node_weight: f32::INFINITY,
+                ..SeedParams::default()
+            },
+            SeedParams {
+                node_weight: -0.5,
                 ..SeedParams::default()
             },
         ];

@@ -41,7 +41,7 @@
 //! ## Settings
 //! The pixel size is `--pixel-size` (default: one pixel per particle diameter, docs/DESIGN.md §7).
 //! `--set section.key=VALUE` takes the keys of a scene file (README, "The command line"):
-//! `analysis.*` (`layers`, default 1; `lambda`, default 3; `v_ref` and the paper's names),
+//! `analysis.*` (`layers`, default 4; `lambda`, default 3; `v_ref` and the paper's names),
 //! `capture.kernel_radius`, `diffuse.*` plus `diffuse.bulk_count`, `output.*` (`ply`,
 //! `ply_every`, `preview`, `heatmap_every`, `heatmap_frames`), `domain.gravity` and
 //! `domain.open` (the sides diffuse particles leave through, as in `run`).
@@ -126,6 +126,12 @@ pub struct EnhanceArgs {
     pub out: crate::outdir::OutputArgs,
 }
 
+/// `analysis.layers` unless `--set` changes it: four, as the dam break and pouring presets
+/// (paper Table 1). A sequence from elsewhere may hold plunging jets, and their bubbles are
+/// seeded in the layers below the surface: one layer made 852 bubbles where `run`'s four
+/// made 18,439 on the same dam break.
+const DEFAULT_LAYERS: usize = 4;
+
 /// The settings `--set` can change.
 struct Settings {
     params: AnalysisParams,
@@ -148,7 +154,7 @@ fn settings(sets: &[String]) -> Result<Settings> {
     }
     let mut st = Settings {
         params: AnalysisParams::default(),
-        layers: 1,
+        layers: DEFAULT_LAYERS,
         lambda_dp: 3.0,
         v_ref: None,
         kernel_radius_dp: 2.0,
@@ -736,6 +742,8 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     let d = &st.diffuse;
     let mut c = st.diffuse.to_config(a.seed, st.gravity)?;
     c.seeding.speed_length = spindrift_core::params::speed_length(size.x.max(size.z));
+    c.seeding.node_weight = spindrift_core::params::node_weight(pixel, dp, size.x, size.z)
+        .map_err(|e| anyhow!("diffuse: {e}"))?;
     let (bulk, bulk_from) = match (st.bulk_count, &bulk_frame) {
         (Some(b), _) => (b, "diffuse.bulk_count"),
         (None, Some(f)) => (

@@ -120,6 +120,8 @@ pub struct FrameStats {
     pub pcg_residual: f64,
     /// Pressure unknowns (largest over the substeps).
     pub pressure_cells: u32,
+    /// Cells the separating-wall rule released to air, summed over the substeps.
+    pub pressure_released: u32,
     /// Fluid pixels per layer.
     pub fluid_pixels: Vec<usize>,
     /// Particles emitted so far.
@@ -172,6 +174,13 @@ pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
     let dx = s.flip.grid.dx;
     let n = s.flip.grid.cells();
     c.seeding.speed_length = spindrift_core::params::speed_length(dx * n[0].max(n[2]) as f32);
+    c.seeding.node_weight = spindrift_core::params::node_weight(
+        s.capture.pixel_size,
+        s.particle_diameter,
+        dx * n[0] as f32,
+        dx * n[2] as f32,
+    )
+    .map_err(|e| anyhow!("diffuse: {e}"))?;
     let ppc = (s.flip.particles_per_axis as f32).powi(3);
     c.thresholds.bulk_count = bulk_count(
         c.classify_radius * s.particle_diameter,
@@ -310,6 +319,7 @@ where
             pcg_max_iterations: flip.pcg_max_iterations,
             pcg_residual: flip.pcg_max_residual,
             pressure_cells: flip.pressure_cells,
+            pressure_released: flip.pressure_released,
             fluid_pixels: e.layers.iter().map(|l| l.fluid_pixels()).collect(),
             emitted: c.emitted,
             left_domain: c.left_domain,

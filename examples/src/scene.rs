@@ -15,7 +15,7 @@
 //!   `diameter` d_p [(6/π·dx³/per_cell)^(1/3), the volume-equivalent sphere: 0.62·dx].
 //! * `[flip]` `blend` (a of eq. 3) [0.95], `preconditioner` (`mic0`, `block-mic0`,
 //!   `jacobi`, `none`) [mic0], `pressure_tol` [1e-6], `max_iterations` [1000],
-//!   `extrapolation_layers` [0 = auto].
+//!   `extrapolation_layers` [0 = auto], `separating` [true: walls push, never pull].
 //! * `[column]` `width`, `height`, `depth` [Lz]: the dam-break column against the x = 0
 //!   wall (a fluid box from the origin).
 //! * `[[fluid]]` `min`, `max`, `velocity` [0].
@@ -189,6 +189,7 @@ struct FlipDef {
     pressure_tol: f64,
     max_iterations: i64,
     extrapolation_layers: i64,
+    separating: bool,
 }
 impl Default for FlipDef {
     fn default() -> Self {
@@ -198,6 +199,7 @@ impl Default for FlipDef {
             pressure_tol: 1e-6,
             max_iterations: 1000,
             extrapolation_layers: 0,
+            separating: true,
         }
     }
 }
@@ -744,6 +746,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
             preconditioner,
             tolerance: tol,
             max_iterations: f.flip.max_iterations as u32,
+            separating: f.flip.separating,
         },
         extrapolation_layers: f.flip.extrapolation_layers as u32,
     };

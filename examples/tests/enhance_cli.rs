@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{assert_diffuse_close, ok, spindrift, stats};
+use common::{assert_diffuse_close, diffuse_vertices, ok, spindrift, stats};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -118,34 +118,70 @@ fn enhance_reproduces_run_from_its_fluid_files() {
             "{a:?}"
         );
     }
-    // 2. Defaults: the domain from the particles' bounding box (camera lower than the
-    // run's, so another depth scale), the bulk count estimated. Documented bound: the
-    // whitewater summed over the frames within a factor of 2 of the run's (widening the
-    // sides by one pixel would give 7×: see `enhance`'s module docs), every class present
-    // in both where the run has at least 20 of it.
+    // 2. Defaults (issue 11): no pixel size, layers, domain or bulk count given, so one
+    // pixel per d_p (the run's is 0.54 d_p), four layers, the domain from the particles'
+    // bounding box (camera lower than the run's, so another depth scale) and the bulk count
+    // estimated. Documented bounds: the most diffuse particles alive within 0.7–1.43× of
+    // the run's, the share of the foam in the far half of the tank within ±0.15 of the
+    // run's on every frame from the impact on, and every class present in both where the
+    // run has at least 20 of it.
     let dflt = t.path().join("default");
-    let mut c = vec!["enhance", "--output", s(&dflt)];
-    c.extend_from_slice(&common);
-    ok(&c);
+    ok(&[
+        "enhance",
+        "--output",
+        s(&dflt),
+        "--particles",
+        &pattern,
+        "--particle-diameter",
+        &dp,
+        "--set",
+        "output.heatmap_every=0",
+        "--set",
+        "output.preview=false",
+    ]);
     let sd = stats(&dflt);
     let sum = |v: &[serde_json::Value], k: usize| v.iter().map(|l| class_counts(l)[k]).sum::<u64>();
-    let (tr, td): (u64, u64) = (
-        (0..3).map(|k| sum(&sr, k)).sum(),
-        (0..3).map(|k| sum(&sd, k)).sum(),
-    );
+    let peak = |v: &[serde_json::Value]| {
+        v.iter()
+            .map(|l| class_counts(l).iter().sum::<u64>())
+            .max()
+            .unwrap()
+    };
+    let (pr, pd) = (peak(&sr), peak(&sd));
     eprintln!(
-        "enhance vs run, summed over 45 frames: exact settings {total} = {total}; defaults {td} vs {tr} ({:+.1}%); per class run {:?} default {:?}",
-        100.0 * (td as f64 / tr as f64 - 1.0),
+        "enhance defaults vs run, 45 frames: most alive {pd} vs {pr} ({:.3}×); summed per class run {:?} default {:?}",
+        pd as f64 / pr as f64,
         (0..3).map(|k| sum(&sr, k)).collect::<Vec<_>>(),
         (0..3).map(|k| sum(&sd, k)).collect::<Vec<_>>()
     );
     assert!(
-        (0.5..=2.0).contains(&(td as f64 / tr as f64)),
-        "defaults: {td} vs run {tr}"
+        (0.7..=1.43).contains(&(pd as f64 / pr as f64)),
+        "defaults: most alive {pd} vs run {pr}"
     );
     for (k, class) in CLASSES.iter().enumerate() {
         if sum(&sr, k) >= 20 {
             assert!(sum(&sd, k) > 0, "class {class} vanished");
+        }
+    }
+    let far_foam = |dir: &Path, frame: usize| {
+        let v = diffuse_vertices(&dir.join(format!("diffuse_{frame:04}.ply")));
+        let foam: Vec<f32> = v
+            .iter()
+            .filter(|(_, c)| *c == 1)
+            .map(|(p, _)| p[0])
+            .collect();
+        (
+            foam.len(),
+            foam.iter().filter(|&&x| x > 0.75).count() as f64 / foam.len().max(1) as f64,
+        )
+    };
+    for frame in 30..45 {
+        let ((nr, fr), (nd, fd)) = (far_foam(&run, frame), far_foam(&dflt, frame));
+        if nr >= 20 && nd >= 20 {
+            assert!(
+                (fr - fd).abs() <= 0.15,
+                "frame {frame}: far-half foam {fd:.2} vs run {fr:.2}"
+            );
         }
     }
     let bulk = serde_json::from_str::<serde_json::Value>(

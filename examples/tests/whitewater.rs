@@ -208,7 +208,7 @@ fn dam_break_births_wait_for_the_impact_follow_the_late_waves_and_scale_with_rat
     eprintln!("rate 6 vs 3: births {total_b} vs {total} (ratio {ratio:.3})");
     assert!((ratio - 2.0).abs() <= 0.3, "{ratio}");
     // …and the births stay where they were: their centroid over the run moves by at most
-    // 2 d_p (d_p = 1.5/96 m at 48 cells), and the first births come in the same frames.
+    // 2 d_p (d_p = 1.5/96 m at 48 cells), and the births start in the same frames.
     let centroid = |s: &[serde_json::Value]| {
         let (mut c, mut n) = ([0.0f64; 3], 0.0);
         for l in s.iter().filter(|l| born(l) > 0) {
@@ -230,13 +230,23 @@ fn dam_break_births_wait_for_the_impact_follow_the_late_waves_and_scale_with_rat
         shift / dp
     );
     assert!(shift <= 2.0 * dp, "{ca:?} vs {cb:?}");
-    // The first births come in the same frames.
-    let first = |s: &[serde_json::Value]| s.iter().position(|l| born(l) > 0).unwrap();
+    // The births start in the same frames: the frame by which 1% of the run's births have
+    // come (not the very first birth, a rare event whose frame a doubled rate can move).
+    let onset = |s: &[serde_json::Value]| {
+        let total: u64 = s.iter().map(born).sum();
+        let mut so_far = 0;
+        s.iter()
+            .position(|l| {
+                so_far += born(l);
+                so_far as f64 >= 0.01 * total as f64
+            })
+            .unwrap()
+    };
     assert!(
-        first(&a).abs_diff(first(&b)) <= 2,
+        onset(&a).abs_diff(onset(&b)) <= 2,
         "{} vs {}",
-        first(&a),
-        first(&b)
+        onset(&a),
+        onset(&b)
     );
 }
 
@@ -271,4 +281,29 @@ fn a_tank_at_rest_whose_surface_falls_inside_a_cell_stays_silent() {
             assert_eq!(born(&line), 0, "{cells}: still water seeded: {line}");
         }
     }
+}
+
+#[test]
+fn whitewater_per_fluid_particle_does_not_depend_on_the_resolution() {
+    // The same tank at 48×32×24 and 72×48×36 cells, 60 frames (the impact and the wall
+    // jet): the most diffuse particles alive per fluid particle agree within 25%. Each
+    // node's emission is weighted by its share of the fluid (`node_weight`, ∝ cells across
+    // at a fixed pixel-to-particle ratio); without it the finer grid had 3.4× the fluid
+    // particles but only 2.25× the nodes, and the ratio was 1.5.
+    let t = tempfile::tempdir().unwrap();
+    let per_fluid = |name: &str, cells: &str| {
+        let set = format!("domain.cells={cells}");
+        let s = half_dam_break(&t.path().join(name), 60, &["--set", &set]);
+        let most = s.iter().map(alive).max().unwrap();
+        let fluid = s[0]["fluid_particles"].as_u64().unwrap();
+        assert!(most > 200, "{cells}: {most} alive at most");
+        most as f64 / fluid as f64
+    };
+    let coarse = per_fluid("48", "[48, 32, 24]");
+    let fine = per_fluid("72", "[72, 48, 36]");
+    eprintln!(
+        "most alive per fluid particle: 48 cells {coarse:.4}, 72 cells {fine:.4} ({:.3}×)",
+        fine / coarse
+    );
+    assert!((fine / coarse - 1.0).abs() <= 0.25, "{fine} vs {coarse}");
 }

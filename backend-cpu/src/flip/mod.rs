@@ -339,6 +339,8 @@ pub struct FrameReport {
     pub pcg_converged: bool,
     /// Largest number of pressure unknowns.
     pub pressure_cells: u32,
+    /// Cells released to air by the separating-wall rule, summed over the substeps.
+    pub pressure_released: u32,
     /// Particles emitted.
     pub emitted: u32,
     /// Particles that left.
@@ -742,6 +744,7 @@ impl FlipSolver {
             rep.pcg_max_residual = rep.pcg_max_residual.max(s.pressure.residual);
             rep.pcg_converged &= s.pressure.converged;
             rep.pressure_cells = rep.pressure_cells.max(s.pressure.cells);
+            rep.pressure_released += s.pressure.released;
             rep.emitted += s.emitted;
             rep.left_domain += s.left_domain;
             rep.lost_in_solid += s.lost_in_solid;
@@ -814,6 +817,9 @@ impl FlipSolver {
         );
         let pcg_clock = Instant::now();
         rep.pressure = self.ps.solve(&self.cfg.pressure);
+        if self.cfg.pressure.separating {
+            self.separate_walls(&mut rep.pressure);
+        }
         rep.timings.pcg = pcg_clock.elapsed().as_secs_f64();
         for a in 0..3 {
             apply_pressure(
@@ -1125,6 +1131,41 @@ impl FlipSolver {
     }
 
     /// Closed faces (θ = 0) take the solid velocity and count as known.
+    /// The separating-wall rule ([`PressureConfig::separating`]): cells pulled by a wall
+    /// become air and the system is solved again, at most [`pressure::SEPARATION_PASSES`]
+    /// times. The report keeps the last solve's residual and sums the iterations.
+    fn separate_walls(&mut self, rep: &mut PressureReport) {
+        let g = self.cfg.grid;
+        for _ in 0..pressure::SEPARATION_PASSES {
+            let threshold = self.cfg.pressure.tolerance * rep.initial;
+            let theta = [&self.theta[0][..], &self.theta[1][..], &self.theta[2][..]];
+            let cells = self.ps.wall_tension_cells(&g, theta, threshold);
+            if cells.is_empty() {
+                return;
+            }
+            for &c in &cells {
+                self.cell_type[c as usize] = AIR;
+            }
+            self.ps.assemble(
+                &g,
+                &self.cell_type,
+                theta,
+                [&self.u[0], &self.u[1], &self.u[2]],
+                [&self.u_solid[0], &self.u_solid[1], &self.u_solid[2]],
+            );
+            let again = self.ps.solve(&self.cfg.pressure);
+            *rep = PressureReport {
+                cells: again.cells,
+                iterations: rep.iterations + again.iterations,
+                residual: again.residual,
+                initial: rep.initial,
+                converged: again.converged,
+                released: rep.released + cells.len() as u32,
+                solves: rep.solves + 1,
+            };
+        }
+    }
+
     fn close_faces(&mut self) {
         for a in 0..3 {
             let (th, us) = (&self.theta[a], &self.u_solid[a]);

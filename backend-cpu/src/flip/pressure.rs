@@ -84,7 +84,16 @@ pub struct PressureConfig {
     pub tolerance: f64,
     /// Iteration cap.
     pub max_iterations: u32,
+    /// Separating walls: a solid pushes the liquid but never pulls it. After the solve, a
+    /// fluid cell with a closed or partly closed face whose pressure is negative (beyond the
+    /// solve's tolerance) is released to air and the system solved again, up to
+    /// [`SEPARATION_PASSES`] times (an active-set step of `p ≥ 0` at the walls). Without it
+    /// a stream running off a cliff edge is held against the cliff face by suction.
+    pub separating: bool,
 }
+
+/// Re-solves of the separating-wall rule per step at most.
+pub const SEPARATION_PASSES: u32 = 2;
 
 impl Default for PressureConfig {
     fn default() -> Self {
@@ -92,6 +101,7 @@ impl Default for PressureConfig {
             preconditioner: Preconditioner::Mic0,
             tolerance: 1e-6,
             max_iterations: 1000,
+            separating: true,
         }
     }
 }
@@ -109,6 +119,10 @@ pub struct PressureReport {
     pub initial: f64,
     /// Whether the tolerance was met within the cap.
     pub converged: bool,
+    /// Cells released to air by the separating-wall rule ([`PressureConfig::separating`]).
+    pub released: u32,
+    /// Solves run (1, plus one per separating pass that released cells).
+    pub solves: u32,
 }
 
 /// The assembled system and the solver's work vectors (kept between steps).
@@ -466,6 +480,7 @@ impl PressureSolver {
         let mut rep = PressureReport {
             cells: m as u32,
             converged: true,
+            solves: 1,
             ..Default::default()
         };
         self.x.fill(0.0);
@@ -537,6 +552,29 @@ impl PressureSolver {
     #[inline]
     pub fn is_unknown(&self, c: usize) -> bool {
         self.index[c] != NONE
+    }
+
+    /// The unknowns under tension at a wall: `q < −threshold` with a face of open fraction
+    /// below 1 (a solid or a closed side of the domain), as grid cells in grid order.
+    pub fn wall_tension_cells(&self, g: &MacGrid, theta: [&[f32]; 3], threshold: f64) -> Vec<u32> {
+        let n = g.cells();
+        self.cells
+            .par_iter()
+            .zip(self.x.par_iter())
+            .filter_map(|(&c, &q)| {
+                if q >= -threshold {
+                    return None;
+                }
+                let cu = c as usize;
+                let i = (cu % n[0] as usize) as u32;
+                let j = ((cu / n[0] as usize) % n[1] as usize) as u32;
+                let k = (cu / (n[0] as usize * n[1] as usize)) as u32;
+                cell_faces(g, i, j, k)
+                    .iter()
+                    .any(|&(a, f, _, _)| theta[a][f] < 1.0)
+                    .then_some(c)
+            })
+            .collect()
     }
 }
 
