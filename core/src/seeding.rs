@@ -61,9 +61,9 @@
 //! Every draw is [`crate::rng::uniform`] of the counter `(seed, step, node, slot·8 + k)`
 //! with `k` = [`draw`]`::*`, so any backend and any thread count draws the same numbers.
 //!
-//! (Over 600 lines: more than half is the unit tests of the emission law, the kinetic gate
-//! and the air-gap rule; the stage code itself is ~330 lines. Splitting the tests out is
-//! left to the file-split work of issue 13.)
+//! (Over 600 lines: the stage, with the derivation of its law in these docs, runs to line
+//! ~640; the unit tests of the emission law, the node weight, the kinetic gate and the
+//! air-gap rule follow. Splitting the tests out is left to the file-split work of issue 13.)
 
 use crate::diffuse::{initial_lifetime, Class};
 use crate::error::CoreError;
@@ -277,6 +277,22 @@ impl SeedParams {
             });
         }
         Ok(())
+    }
+
+    /// The same controls for a scene captured with pixels of `pixel_size` over an area
+    /// `width × depth` (world units, x and z) with particles of diameter `particle_diameter`:
+    /// the kinetic gate's length ℓ = [`crate::params::speed_length`] of the larger side and
+    /// the [`crate::params::node_weight`], as `spindrift run` and `enhance` set them.
+    pub fn for_scene(
+        mut self,
+        pixel_size: f32,
+        particle_diameter: f32,
+        width: f32,
+        depth: f32,
+    ) -> Result<Self, CoreError> {
+        self.node_weight = crate::params::node_weight(pixel_size, particle_diameter, width, depth)?;
+        self.speed_length = crate::params::speed_length(width.max(depth));
+        Ok(self)
     }
 
     /// The largest emission scale.
@@ -864,6 +880,22 @@ mod tests {
         let dt = p.max_invariant_dt(0.01, 9.81);
         let c = SeedContext::new(&p, &grid(1, 1), 0.01, 9.81, 0, 0, dt).unwrap();
         assert!((c.p_unit * c.max_emission_scale - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn for_scene_sets_the_gate_length_and_the_node_weight_of_the_scene() {
+        let p = SeedParams::default()
+            .for_scene(0.005, 0.01, 1.5, 0.75)
+            .unwrap();
+        assert_eq!(p.speed_length, crate::params::speed_length(1.5));
+        assert_eq!(
+            p.node_weight,
+            crate::params::node_weight(0.005, 0.01, 1.5, 0.75).unwrap()
+        );
+        assert_eq!(p.rate, SeedParams::default().rate);
+        assert!(SeedParams::default()
+            .for_scene(0.005, 0.0, 1.5, 0.75)
+            .is_err());
     }
 
     #[test]

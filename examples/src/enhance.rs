@@ -60,7 +60,7 @@
 //! positions are in the input's world coordinates.
 //!
 //! (Over 600 lines: argument handling, input matching and the frame loop of one command,
-//! then its unit tests (line 958 on); moving the loop into the pipeline library is issue
+//! then its unit tests (line 985 on); moving the loop into the pipeline library is issue
 //! 13's work.)
 
 use crate::backend::BackendChoice;
@@ -741,8 +741,9 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     scales.validate().map_err(|e| anyhow!("analysis: {e}"))?;
     let d = &st.diffuse;
     let mut c = st.diffuse.to_config(a.seed, st.gravity)?;
-    c.seeding.speed_length = spindrift_core::params::speed_length(size.x.max(size.z));
-    c.seeding.node_weight = spindrift_core::params::node_weight(pixel, dp, size.x, size.z)
+    c.seeding = c
+        .seeding
+        .for_scene(pixel, dp, size.x, size.z)
         .map_err(|e| anyhow!("diffuse: {e}"))?;
     let (bulk, bulk_from) = match (st.bulk_count, &bulk_frame) {
         (Some(b), _) => (b, "diffuse.bulk_count"),

@@ -173,14 +173,15 @@ pub fn diffuse_config(s: &Scene) -> Result<DiffuseConfig> {
         .to_config(s.flip.seed, Vec3::from_array(s.flip.gravity))?;
     let dx = s.flip.grid.dx;
     let n = s.flip.grid.cells();
-    c.seeding.speed_length = spindrift_core::params::speed_length(dx * n[0].max(n[2]) as f32);
-    c.seeding.node_weight = spindrift_core::params::node_weight(
-        s.capture.pixel_size,
-        s.particle_diameter,
-        dx * n[0] as f32,
-        dx * n[2] as f32,
-    )
-    .map_err(|e| anyhow!("diffuse: {e}"))?;
+    c.seeding = c
+        .seeding
+        .for_scene(
+            s.capture.pixel_size,
+            s.particle_diameter,
+            dx * n[0] as f32,
+            dx * n[2] as f32,
+        )
+        .map_err(|e| anyhow!("diffuse: {e}"))?;
     let ppc = (s.flip.particles_per_axis as f32).powi(3);
     c.thresholds.bulk_count = bulk_count(
         c.classify_radius * s.particle_diameter,

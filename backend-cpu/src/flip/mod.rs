@@ -1130,7 +1130,6 @@ impl FlipSolver {
             });
     }
 
-    /// Closed faces (θ = 0) take the solid velocity and count as known.
     /// The separating-wall rule ([`PressureConfig::separating`]): cells pulled by a wall
     /// become air and the system is solved again, at most [`pressure::SEPARATION_PASSES`]
     /// times. The report keeps the last solve's residual and sums the iterations.
@@ -1166,6 +1165,7 @@ impl FlipSolver {
         }
     }
 
+    /// Closed faces (θ = 0) take the solid velocity and count as known.
     fn close_faces(&mut self) {
         for a in 0..3 {
             let (th, us) = (&self.theta[a], &self.u_solid[a]);

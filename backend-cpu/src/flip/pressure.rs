@@ -13,8 +13,9 @@
 //! which is symmetric positive (semi-)definite. Every reduction sums fixed chunks in order,
 //! so the result does not depend on the number of threads.
 //!
-//! (Over 600 lines: one assembly and one preconditioned CG solve; three lines over, left as
-//! one stage.)
+//! (Over 600 lines: one assembly, one preconditioned CG solve and the separating-wall
+//! rule's query of the cells under tension, which needs the solve's unknowns; ~45 lines
+//! over, left as one stage.)
 
 use rayon::prelude::*;
 use spindrift_core::flip::MacGrid;
