@@ -145,6 +145,8 @@ struct Settings {
     gravity: Vec3,
     /// `domain.open`: sides diffuse particles leave through (run's open sides).
     open: [bool; 6],
+    /// `render.*`: shaded frames of the output over the input particles, after the run.
+    render: spindrift_render::RenderSection,
 }
 
 fn settings(sets: &[String]) -> Result<Settings> {
@@ -163,6 +165,7 @@ fn settings(sets: &[String]) -> Result<Settings> {
         output: OutputDef::default(),
         gravity: Vec3::new(0.0, -9.81, 0.0),
         open: [false; 6],
+        render: Default::default(),
     };
     let num = |key: &str, v: &toml::Value| -> Result<f64> {
         v.as_float()
@@ -248,6 +251,10 @@ fn settings(sets: &[String]) -> Result<Settings> {
                 st.diffuse = deserialize("diffuse", t)?;
             }
             "output" => st.output = deserialize("output", t)?,
+            "render" => {
+                st.render = deserialize("render", t)?;
+                crate::render::check(&st.render)?;
+            }
             "domain" => {
                 for (k, v) in t {
                     if k == "open" {
@@ -274,12 +281,15 @@ fn settings(sets: &[String]) -> Result<Settings> {
                 }
             }
             other => bail!(
-                "--set {other}.…: unknown section (analysis, capture, diffuse, output, domain)"
+                "--set {other}.…: unknown section (analysis, capture, diffuse, output, domain, render)"
             ),
         }
     }
     if st.output.ply_every == 0 {
         bail!("output.ply_every must be at least 1");
+    }
+    if st.render.enabled && !st.output.ply {
+        bail!("render.enabled = true needs output.ply = true: enhance renders the diffuse files it wrote over the input particles, after the run");
     }
     Ok(st)
 }
@@ -637,9 +647,18 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     if !(pixel.is_finite() && pixel > 0.0) {
         bail!("--pixel-size {pixel}: must be positive");
     }
-    let st = settings(&a.set)?;
+    let st = settings(&[a.set.clone(), a.out.sets()].concat())?;
     let given = a.domain.as_deref().map(parse_domain).transpose()?;
     let paths = expand(&a.particles)?;
+    if st.render.enabled {
+        let not_ply = |f: &&PathBuf| !f.extension().is_some_and(|e| e.eq_ignore_ascii_case("ply"));
+        if let Some(bad) = paths.iter().find(not_ply) {
+            bail!(
+                "render.enabled = true needs .ply particle files (the renderer reads PLY): {}",
+                bad.display()
+            );
+        }
+    }
     // Pass 1: read and check every frame; the bounding box and the bulk-count frame.
     let mut info = Vec::with_capacity(paths.len());
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
@@ -846,11 +865,44 @@ where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     let dir = OutputDir::prepare(out, force)?;
+    let render = render_step(&p, out)?;
     let mut done = 0;
-    match write_frames(e, p, out, &mut done) {
-        Ok(()) => dir.finish(),
+    // `write_frames` takes the enhancer and drops it before the render allocates its images.
+    let res = write_frames(e, p, out, &mut done)
+        .and_then(|()| render.map(crate::render::RunRender::render).transpose());
+    match res {
+        Ok(line) => {
+            dir.finish()?;
+            if let Some(l) = line {
+                println!("{l}");
+            }
+            Ok(())
+        }
         Err(err) => Err(dir.abandon(err, done)),
     }
+}
+
+/// `--set render.enabled=true`: the render of the output over the input particles (PLY
+/// only: the renderer reads PLY), the frames matched as `output.ply_every` wrote them.
+fn render_step(p: &Plan, out: &Path) -> Result<Option<crate::render::RunRender>> {
+    let st = &p.settings;
+    if !st.render.enabled {
+        return Ok(None);
+    }
+    let every = st.output.ply_every as usize;
+    let files = p.paths.iter().step_by(every.max(1)).cloned().collect();
+    let place = crate::render::Placement {
+        domain: (p.domain.min, p.domain.max),
+        particle_diameter: p.summary.particle_diameter,
+        fps: p.summary.fps,
+        solids: Vec::new(),
+    };
+    crate::render::RunRender::with(
+        &st.render,
+        place,
+        out,
+        spindrift_render::sequence::FluidInput::Files(files),
+    )
 }
 
 /// Every frame through the enhancer, outputs written as `run` writes them.

@@ -29,9 +29,22 @@ pub struct OutputArgs {
     /// that needs more is refused before anything is allocated.
     #[arg(long, value_name = "SIZE")]
     pub max_memory: Option<String>,
+    /// Render shaded frames (`render_NNNN.png`) and a movie after the frames are written
+    /// (the same as `--set render.enabled=true`; `[render]` keys set the camera and size).
+    #[arg(long)]
+    pub render: bool,
 }
 
 impl OutputArgs {
+    /// The `--set` overrides these options stand for.
+    pub fn sets(&self) -> Vec<String> {
+        if self.render {
+            vec!["render.enabled=true".into()]
+        } else {
+            Vec::new()
+        }
+    }
+
     /// Sets the memory budget of `--max-memory` for the rest of the process.
     pub fn apply_memory_budget(&self) -> Result<()> {
         if let Some(s) = &self.max_memory {
@@ -87,11 +100,22 @@ fn clean(s: &mut State) -> usize {
     for f in &a.files {
         remove(f);
     }
+    // The renderer (`[render]`, after the frames) writes through its own atomic writes; the
+    // folder held none of its names when the command began (`prepare`), so every one there
+    // now is this command's.
+    let mut rendered = 0;
+    for e in std::fs::read_dir(&a.dir).into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if is_render_output(&name) {
+            remove(&e.path());
+            rendered += 1;
+        }
+    }
     remove(&a.dir.join(INCOMPLETE));
     if a.created {
         let _ = std::fs::remove_dir(&a.dir);
     }
-    a.files.len()
+    a.files.len() + rendered
 }
 
 /// A temporary file or folder, removed on an interrupt while the guard lives.
@@ -166,6 +190,26 @@ pub fn is_spindrift_output(name: &str) -> bool {
         || (prefixed(&["fluid_", "diffuse_"]) && ext(&[".ply"]))
         || (prefixed(&["preview_", "depth_", "x1_", "x2_", "x3_", "y_"]) && ext(&[".png"]))
         || (name.starts_with("y_") && ext(&[".npy"]))
+        || is_render_output(name)
+}
+
+/// Whether a folder entry is written by the `[render]` step (`spindrift_render`):
+/// `render_*.png`, `surface_*.ply`, `scene_*.pov`, `movie.mp4`/`movie.gif`, or one of their
+/// temporaries (`.NAME.tmp`, `.movie.tmp.*`).
+pub fn is_render_output(name: &str) -> bool {
+    let name = name
+        .strip_prefix('.')
+        .and_then(|n| n.strip_suffix(".tmp"))
+        .unwrap_or(name);
+    let ext = |e: &str| name.ends_with(e);
+    (name.starts_with("render_") && ext(".png"))
+        || (name.starts_with("surface_") && ext(".ply"))
+        || (name.starts_with("scene_") && ext(".pov"))
+        || matches!(
+            name,
+            "movie.mp4" | "movie.gif" | ".movie.tmp.mp4" | ".movie.tmp.gif"
+        )
+        || name.starts_with("movie.tmp.")
 }
 
 /// An output folder being written (see the module docs). Dropped without
@@ -313,10 +357,26 @@ mod tests {
             "stats.jsonl",
             ".spindrift-staging-abc",
             ".stats.jsonl.tmp-XyZ123",
+            "render_0030.png",
+            ".render_0030.png.tmp",
+            "surface_0001.ply",
+            "scene_0002.pov",
+            "movie.gif",
+            "movie.mp4",
+            ".movie.tmp.gif",
         ] {
             assert!(is_spindrift_output(n), "{n}");
         }
-        for n in ["notes.txt", "fluid.ply", "y.npy", "scene.toml", ".git"] {
+        for n in [
+            "notes.txt",
+            "fluid.ply",
+            "y.npy",
+            "scene.toml",
+            ".git",
+            "render.png",
+            "movie.mov",
+            "my_scene_0002.pov",
+        ] {
             assert!(!is_spindrift_output(n), "{n}");
         }
     }

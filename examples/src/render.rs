@@ -8,8 +8,8 @@ use glam::Vec3;
 use spindrift_cpu::flip::Solid as FlipSolid;
 use spindrift_render::config::movie_format;
 use spindrift_render::mesh::MeshParams;
-use spindrift_render::sequence::{render_folder, FolderOptions, FrameWriter, Outputs};
-use spindrift_render::{Class, DiffusePoint, Domain, Frame, Solid, SolidTrack};
+use spindrift_render::sequence::{render_folder, FluidInput, FolderOptions, Outputs};
+use spindrift_render::{Solid, SolidTrack};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `spindrift render`.
@@ -129,7 +129,10 @@ pub fn main(a: RenderArgs) -> Result<()> {
         .transpose()?;
     let sec = sc.as_ref().map(|s| s.render.clone()).unwrap_or_default();
     let mut opts = FolderOptions {
-        fluid: a.fluid.clone(),
+        fluid: a
+            .fluid
+            .clone()
+            .map_or(FluidInput::Folder, FluidInput::Pattern),
         size: [a.width.unwrap_or(sec.width), a.height.unwrap_or(sec.height)],
         eye: a.eye.or(sec.eye.map(Vec3::from_array)),
         target: a.target.or(sec.target.map(Vec3::from_array)),
@@ -148,6 +151,7 @@ pub fn main(a: RenderArgs) -> Result<()> {
             fps: a.fps.unwrap_or(0.0),
             mesh_params: MeshParams::default(),
         },
+        every: 1,
     };
     if let Some(s) = &sc {
         opts.domain = opts
@@ -193,84 +197,98 @@ pub fn main(a: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-/// The `[render]` hook of `run`: renders the frames `run` writes when `[render] enabled`.
-pub struct RunHook {
-    writer: FrameWriter,
-    solids: Vec<SolidTrack>,
-    every: u32,
+/// The `[render]` step of `run`: with `[render] enabled`, `run` renders the frames it wrote
+/// once the simulation is over and its memory is freed (so the run's peak memory is the
+/// larger of the two, not their sum), from the fluid and diffuse PLY files of the output
+/// folder — the same images `spindrift render DIR --scene …` makes of that folder.
+pub struct RunRender {
+    opts: FolderOptions,
 }
 
-impl RunHook {
+/// What a render needs that the particle files do not record.
+pub struct Placement {
+    /// The tank (min, max).
+    pub domain: (Vec3, Vec3),
+    /// d_p.
+    pub particle_diameter: f32,
+    /// Frames per second of the movie.
+    pub fps: f64,
+    /// The solids over time.
+    pub solids: Vec<SolidTrack>,
+}
+
+impl RunRender {
     /// `None` unless the scene's `[render]` is enabled.
-    pub fn new(s: &Scene, out: &Path) -> Result<Option<RunHook>> {
-        let sec = &s.render;
+    pub fn new(s: &Scene, out: &Path) -> Result<Option<RunRender>> {
+        let max = Vec3::from_array(s.flip.grid.size());
+        let place = Placement {
+            domain: (Vec3::ZERO, max),
+            particle_diameter: s.particle_diameter,
+            fps: s.fps,
+            solids: solids(s),
+        };
+        RunRender::with(&s.render, place, out, FluidInput::Folder)
+    }
+
+    /// `None` unless `sec` is enabled: renders `out`'s diffuse frames over `fluid`.
+    pub fn with(
+        sec: &spindrift_render::RenderSection,
+        place: Placement,
+        out: &Path,
+        fluid: FluidInput,
+    ) -> Result<Option<RunRender>> {
         if !sec.enabled {
             return Ok(None);
         }
-        let max = Vec3::from_array(s.flip.grid.size());
-        let domain = Domain {
-            min: Vec3::ZERO,
-            max,
-            particle_diameter: s.particle_diameter,
-        };
-        let outputs = Outputs {
-            dir: out.to_path_buf(),
-            mesh: sec.mesh,
-            pov: sec.pov,
-            movie: movie_format(&sec.movie).map_err(one_line)?,
-            fps: s.fps,
-            mesh_params: MeshParams::default(),
-        };
-        let writer = FrameWriter::new(
-            sec.camera(Vec3::ZERO, max)?,
-            sec.look.clone(),
-            domain,
-            outputs,
-        )?;
-        Ok(Some(RunHook {
-            writer,
-            solids: solids(s),
-            every: sec.every,
-        }))
-    }
-
-    /// Renders frame `f` (at time `t`) if `[render] every` selects it.
-    pub fn frame(
-        &mut self,
-        f: u32,
-        t: f64,
-        fluid: &[[f32; 3]],
-        diffuse: &[spindrift_cpu::diffuse::DiffuseParticle],
-    ) -> Result<()> {
-        if !f.is_multiple_of(self.every) {
-            return Ok(());
-        }
-        let d: Vec<DiffusePoint> = diffuse
-            .iter()
-            .map(|p| DiffusePoint {
-                position: p.position,
-                class: Class::from_code(p.class() as u8).unwrap_or(Class::Spray),
-            })
-            .collect();
-        let solids: Vec<Solid> = self.solids.iter().map(|s| s.at(t)).collect();
-        self.writer.write_frame(
-            f,
-            &Frame {
-                fluid,
-                diffuse: &d,
-                solids: &solids,
+        let (min, max) = place.domain;
+        sec.camera(min, max).map_err(one_line)?;
+        let opts = FolderOptions {
+            fluid,
+            size: [sec.width, sec.height],
+            eye: sec.eye.map(Vec3::from_array),
+            target: sec.target.map(Vec3::from_array),
+            fov: sec.fov,
+            domain: Some(place.domain),
+            particle_diameter: Some(place.particle_diameter),
+            solids: place.solids,
+            look: sec.look.clone(),
+            outputs: Outputs {
+                dir: out.to_path_buf(),
+                mesh: sec.mesh,
+                pov: sec.pov,
+                movie: movie_format(&sec.movie).map_err(one_line)?,
+                fps: place.fps,
+                mesh_params: MeshParams::default(),
             },
-        )?;
-        Ok(())
+            every: sec.every,
+        };
+        Ok(Some(RunRender { opts }))
     }
 
-    /// Writes the movie and says which was written.
-    pub fn finish(self) -> Result<()> {
-        match self.writer.finish().map_err(one_line)? {
-            Some(m) => eprintln!("movie: {}", m.display()),
-            None => eprintln!("movie: none"),
-        }
-        Ok(())
+    /// Renders the frames written into the output folder and the movie; returns the line
+    /// that says what was written.
+    pub fn render(self) -> Result<String> {
+        let t = std::time::Instant::now();
+        let rep = render_folder(&self.opts.outputs.dir, &self.opts).map_err(one_line)?;
+        let p = &rep.passes;
+        Ok(format!(
+            "rendered {} frames at {}×{} in {:.1} s ({:.0} ms/frame: background {:.0}, splat {:.0}, smooth {:.0}, shade {:.0}, whitewater {:.0}, composite {:.0}); movie: {}",
+            rep.frames,
+            self.opts.size[0],
+            self.opts.size[1],
+            t.elapsed().as_secs_f64(),
+            p.total(),
+            p.background,
+            p.splat,
+            p.smooth,
+            p.shade,
+            p.whitewater,
+            p.composite,
+            rep.movie
+                .as_deref()
+                .and_then(Path::file_name)
+                .map_or("none".into(), |m| m.to_string_lossy().into_owned())
+        ))
     }
 }
 

@@ -368,6 +368,7 @@ pub fn main(a: RunArgs) -> Result<()> {
         return Err(crate::backend::wgpu_unavailable());
     }
     let mut sets = a.set.clone();
+    sets.extend(a.out.sets());
     if let Some(n) = a.frames {
         if n == 0 {
             bail!("--frames must be at least 1");
@@ -431,10 +432,20 @@ where
     );
     let mut done = 0;
     let start = Instant::now();
-    match write_frames(pipe, out_dir, &mut done) {
-        Ok(summary) => {
+    let render = crate::render::RunRender::new(pipe.scene(), out_dir)?;
+    // `write_frames` takes the pipeline and drops it before the render allocates its images.
+    let res = write_frames(pipe, out_dir, &mut done).and_then(|summary| {
+        let secs = start.elapsed().as_secs_f64();
+        let line = render.map(crate::render::RunRender::render).transpose()?;
+        Ok((summary, secs, line))
+    });
+    match res {
+        Ok((summary, secs, line)) => {
             out.finish()?;
-            println!("{}", summary.report(out_dir, start.elapsed().as_secs_f64()));
+            println!("{}", summary.report(out_dir, secs));
+            if let Some(l) = line {
+                println!("{l}");
+            }
             Ok(())
         }
         Err(e) => Err(out.abandon(e, done)),
@@ -530,7 +541,6 @@ where
     let mut lines = ProgressLines::new(frames);
     let mut summary = RunSummary::default();
     let mut log = StatsLog::new(out_dir);
-    let mut render = crate::render::RunHook::new(pipe.scene(), out_dir)?;
     for _ in 0..frames {
         let fo = pipe.step_frame()?;
         let f = fo.frame;
@@ -558,10 +568,6 @@ where
             }
         }
         write_heat_maps(out_dir, &s.output, &s.capture, f, &fo.layers, &fo.y)?;
-        if let Some(r) = render.as_mut() {
-            let diffuse = pipe.diffuse().unwrap_or(&[]);
-            r.frame(f, fo.stats.time, pipe.solver().positions(), diffuse)?;
-        }
         log.push(&fo.stats)?;
         bar.set_message(format!(
             "{} particles, flip {:.0} ms",
@@ -573,9 +579,6 @@ where
         *done += 1;
     }
     bar.finish_and_clear();
-    if let Some(r) = render {
-        r.finish()?;
-    }
     Ok(summary)
 }
 

@@ -950,6 +950,9 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
         bail!("output.ply_every must be at least 1");
     }
     crate::render::check(&f.render)?;
+    if f.render.enabled && !f.output.ply {
+        bail!("render.enabled = true needs output.ply = true: run renders the fluid and diffuse files it wrote, after the simulation");
+    }
     Ok(Scene {
         name: f.name.unwrap_or_else(|| default_name.to_string()),
         flip,

@@ -14,7 +14,7 @@ fn main() {
     }
     let num = |i: usize, d: u32| a.get(i).and_then(|s| s.parse().ok()).unwrap_or(d);
     let opts = FolderOptions {
-        fluid: None,
+        fluid: Default::default(),
         size: [num(3, 640), num(4, 360)],
         eye: None,
         target: None,
@@ -31,6 +31,7 @@ fn main() {
             fps: 0.0,
             mesh_params: MeshParams::default(),
         },
+        every: 1,
     };
     match render_folder(&PathBuf::from(&a[1]), &opts) {
         Ok(r) => println!(

@@ -57,18 +57,52 @@ impl Camera {
         let size = (max - min).max(Vec3::splat(1e-6));
         let radius = 0.5 * size.length();
         let fov_deg = 40.0f32;
-        let aspect = width as f32 / height.max(1) as f32;
+        let aspect = width.max(1) as f32 / height.max(1) as f32;
         let half = (0.5 * fov_deg).to_radians().tan() * aspect.min(1.0);
         let dist = 1.02 * radius / half.atan().sin();
         let dir = Vec3::new(0.55, 0.62, 1.0).normalize();
-        let target = c - Vec3::new(0.0, 0.12 * size.y, 0.0);
-        Camera {
-            eye: target + dir * dist,
-            target,
+        let mut cam = Camera {
+            eye: c + dir * dist,
+            target: c,
             fov_deg,
             width,
             height,
+        };
+        // The bounding sphere leaves the box small in a wide frame: move the camera along
+        // its view line and sideways until the projected box is centred and fills
+        // `FILL` of the frame in its tighter direction.
+        const FILL: f32 = 0.88;
+        for _ in 0..48 {
+            let Ok(v) = cam.view() else { break };
+            let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+            for i in 0..8 {
+                let q = v.project(Vec3::new(
+                    if i & 1 == 0 { min.x } else { max.x },
+                    if i & 2 == 0 { min.y } else { max.y },
+                    if i & 4 == 0 { min.z } else { max.z },
+                ));
+                if q.z <= 0.0 {
+                    return cam;
+                }
+                lo = [lo[0].min(q.x), lo[1].min(q.y)];
+                hi = [hi[0].max(q.x), hi[1].max(q.y)];
+            }
+            let (w, h) = (width as f32, height as f32);
+            let off = [
+                0.5 * (lo[0] + hi[0]) - 0.5 * w,
+                0.5 * (lo[1] + hi[1]) - 0.5 * h,
+            ];
+            let back = cam.eye - cam.target;
+            let s = back.length() / v.focal;
+            let shift = v.right * (off[0] * s) - v.up * (off[1] * s);
+            let k = ((hi[0] - lo[0]) / (FILL * w)).max((hi[1] - lo[1]) / (FILL * h));
+            if !(k.is_finite() && k > 0.0) {
+                break;
+            }
+            cam.target += shift;
+            cam.eye = cam.target + back * k.sqrt();
         }
+        cam
     }
 
     /// Checks the camera and precomputes its basis.
@@ -171,6 +205,38 @@ mod tests {
             );
             let q = v.project(c);
             assert!(q.z > 0.0 && (0.0..=400.0).contains(&q.x) && (0.0..=300.0).contains(&q.y));
+        }
+    }
+
+    #[test]
+    fn three_quarter_view_fills_and_centres_the_frame() {
+        for (lo, hi, w, h) in [
+            (Vec3::ZERO, Vec3::new(1.5, 1.0, 0.75), 1280, 720),
+            (Vec3::ZERO, Vec3::new(3.0, 1.0, 1.0), 960, 540),
+            (
+                Vec3::new(-1.0, 0.0, 2.0),
+                Vec3::new(2.0, 0.5, 3.0),
+                300,
+                400,
+            ),
+        ] {
+            let v = Camera::three_quarter(lo, hi, w, h).view().unwrap();
+            let (mut a, mut b) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+            for i in 0..8 {
+                let q = v.project(Vec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                ));
+                a = [a[0].min(q.x), a[1].min(q.y)];
+                b = [b[0].max(q.x), b[1].max(q.y)];
+            }
+            let (w, h) = (w as f32, h as f32);
+            let fill = ((b[0] - a[0]) / w).max((b[1] - a[1]) / h);
+            assert!((0.85..=0.9).contains(&fill), "fill {fill}");
+            assert!(a[0] >= 0.0 && a[1] >= 0.0 && b[0] <= w && b[1] <= h);
+            assert!(((a[0] + b[0]) - w).abs() < 0.02 * w, "{a:?} {b:?}");
+            assert!(((a[1] + b[1]) - h).abs() < 0.02 * h, "{a:?} {b:?}");
         }
     }
 

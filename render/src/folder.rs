@@ -3,7 +3,8 @@
 use crate::camera::Camera;
 use crate::scene::{Domain, Frame, Solid};
 use crate::sequence::{
-    estimate_diameter, read_diffuse, read_fluid, FolderOptions, FolderReport, FrameWriter,
+    estimate_diameter, read_diffuse, read_fluid, FluidInput, FolderOptions, FolderReport,
+    FrameWriter,
 };
 use crate::RenderError;
 use glam::Vec3;
@@ -112,7 +113,12 @@ fn enhance_json(dir: &Path) -> Option<(Vec3, Vec3, f32, f64)> {
 /// Renders every frame of `dir` into `opts.outputs.dir`.
 pub fn render_folder(dir: &Path, opts: &FolderOptions) -> Result<FolderReport, RenderError> {
     let diffuse = numbered(dir, "diffuse_", ".ply")?;
-    let frames: Vec<(u64, Option<PathBuf>, Option<PathBuf>)> = match &opts.fluid {
+    let listed = match &opts.fluid {
+        FluidInput::Folder => None,
+        FluidInput::Pattern(pat) => Some((pat.clone(), pattern_files(pat)?)),
+        FluidInput::Files(f) => Some(("the fluid files".to_string(), f.clone())),
+    };
+    let frames: Vec<(u64, Option<PathBuf>, Option<PathBuf>)> = match listed {
         None => {
             let fluid = numbered(dir, "fluid_", ".ply")?;
             let keys: std::collections::BTreeSet<u64> =
@@ -121,12 +127,11 @@ pub fn render_folder(dir: &Path, opts: &FolderOptions) -> Result<FolderReport, R
                 .map(|k| (k, fluid.get(&k).cloned(), diffuse.get(&k).cloned()))
                 .collect()
         }
-        Some(pat) => {
-            let fluid = pattern_files(pat)?;
+        Some((pat, fluid)) => {
             let dnums: Vec<u64> = diffuse.keys().copied().collect();
             if !dnums.is_empty() && dnums.len() != fluid.len() {
                 return Err(RenderError::Input {
-                    path: pat.clone(),
+                    path: pat,
                     msg: format!(
                         "{} fluid files for {} diffuse frames",
                         fluid.len(),
@@ -144,6 +149,8 @@ pub fn render_folder(dir: &Path, opts: &FolderOptions) -> Result<FolderReport, R
                 .collect()
         }
     };
+    let every = u64::from(opts.every.max(1));
+    let frames: Vec<_> = frames.into_iter().filter(|f| f.0 % every == 0).collect();
     if frames.is_empty() {
         return Err(RenderError::Input {
             path: dir.display().to_string(),

@@ -218,12 +218,24 @@ pub fn estimate_diameter(pos: &[[f32; 3]]) -> Option<f32> {
     Some((6.0 / std::f32::consts::PI * h * h * h / full).cbrt())
 }
 
+/// The fluid files of a folder render.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum FluidInput {
+    /// `DIR/fluid_NNNN.ply`, matched to `diffuse_NNNN.ply` by number (`run`'s folders).
+    #[default]
+    Folder,
+    /// A pattern with one `*` (`IN/frame_*.ply`), ordered by the number in the `*` part
+    /// and matched to the diffuse frames in order (`enhance`'s inputs).
+    Pattern(String),
+    /// These files in this order, matched to the diffuse frames in order.
+    Files(Vec<PathBuf>),
+}
+
 /// Options of [`render_folder`].
 #[derive(Clone, Debug)]
 pub struct FolderOptions {
-    /// Fluid files: `None` = `DIR/fluid_*.ply`; else a pattern with one `*`
-    /// (`IN/frame_*.ply`), matched to the diffuse frames in order.
-    pub fluid: Option<String>,
+    /// Where the fluid of each frame is.
+    pub fluid: FluidInput,
     /// Image width and height.
     pub size: [u32; 2],
     /// Eye, target and vertical field of view (degrees); `None`: the three-quarter view.
@@ -242,6 +254,8 @@ pub struct FolderOptions {
     pub look: Look,
     /// What to write (`fps` ≤ 0: derived).
     pub outputs: Outputs,
+    /// Render only the frames whose number is a multiple of this (0 or 1: every frame).
+    pub every: u32,
 }
 
 /// The summary of [`render_folder`].

@@ -57,7 +57,7 @@ fn a_folder_renders_to_frames_and_a_gif_with_derived_domain_and_diameter() {
     }
     let out = dir.path().join("out");
     let opts = FolderOptions {
-        fluid: None,
+        fluid: Default::default(),
         size: [96, 64],
         eye: None,
         target: None,
@@ -77,6 +77,7 @@ fn a_folder_renders_to_frames_and_a_gif_with_derived_domain_and_diameter() {
             fps: 0.0,
             mesh_params: MeshParams::default(),
         },
+        every: 1,
     };
     let rep = render_folder(dir.path(), &opts).unwrap();
     let d = rep.domain.unwrap();
