@@ -90,7 +90,7 @@ fn one_line(e: spindrift_render::RenderError) -> anyhow::Error {
 }
 
 /// The scene's solids for the renderer.
-fn solids(s: &Scene) -> Vec<SolidTrack> {
+pub(crate) fn solids(s: &Scene) -> Vec<SolidTrack> {
     s.solids
         .iter()
         .map(|so| match so {

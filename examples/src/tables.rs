@@ -74,6 +74,82 @@ pub struct TableRow {
     pub anl: Option<f64>,
     /// DPP.
     pub dpp: Option<f64>,
+    /// REN: the CPU render (`spindrift_render`) of the frame at 1280×720, fluid and
+    /// whitewater (Table 1 only; None: not measured).
+    pub ren: Option<f64>,
+    /// MESH: the splashsurf surface mesh of the frame's fluid (Table 1 only).
+    pub mesh: Option<f64>,
+}
+
+/// REN and MESH are measured on every `RENDER_EVERY`-th timed frame (the first included).
+pub const RENDER_EVERY: u32 = 4;
+
+/// Renders and meshes frames of a running pipeline for Table 1's REN and MESH columns.
+struct FrameLook {
+    renderer: spindrift_render::Renderer,
+    domain: spindrift_render::Domain,
+    solids: Vec<spindrift_render::SolidTrack>,
+    ren: Vec<f64>,
+    mesh: Vec<f64>,
+}
+
+impl FrameLook {
+    fn new(s: &Scene) -> Result<Self> {
+        use spindrift_render::{Camera, Domain, Look, Renderer};
+        let max = glam::Vec3::from_array(s.flip.grid.size());
+        let renderer = Renderer::new(
+            Camera::three_quarter(glam::Vec3::ZERO, max, 1280, 720),
+            Look::default(),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(Self {
+            renderer,
+            domain: Domain {
+                min: glam::Vec3::ZERO,
+                max,
+                particle_diameter: s.particle_diameter,
+            },
+            solids: crate::render::solids(s),
+            ren: Vec::new(),
+            mesh: Vec::new(),
+        })
+    }
+
+    fn measure<B: AnalysisBackend>(&mut self, p: &Pipeline<B>, time: f64) -> Result<()>
+    where
+        B::Error: std::error::Error + Send + Sync + 'static,
+    {
+        use spindrift_render::{Class, DiffusePoint, Frame};
+        let fluid = p.solver().positions();
+        let diffuse: Vec<DiffusePoint> = p
+            .diffuse()
+            .unwrap_or(&[])
+            .iter()
+            .map(|d| DiffusePoint {
+                position: d.position,
+                class: Class::from_code(d.class() as u8).unwrap_or(Class::Spray),
+            })
+            .collect();
+        let solids: Vec<_> = self.solids.iter().map(|s| s.at(time)).collect();
+        let frame = Frame {
+            fluid,
+            diffuse: &diffuse,
+            solids: &solids,
+        };
+        self.renderer
+            .render(&self.domain, &frame)
+            .map_err(|e| anyhow::anyhow!("render: {e}"))?;
+        self.ren.push(self.renderer.timings.total());
+        let t = Instant::now();
+        spindrift_render::mesh::reconstruct(
+            fluid,
+            self.domain.particle_diameter,
+            &spindrift_render::mesh::MeshParams::default(),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.mesh.push(t.elapsed().as_secs_f64() * 1e3);
+        Ok(())
+    }
 }
 
 /// Runs `scene` for `warmup + frames` frames on backend `b` (after `prepare`, which moves
@@ -82,6 +158,7 @@ fn measure<B: AnalysisBackend>(
     scene: Scene,
     b: B,
     a: &TableArgs,
+    look: bool,
     prepare: impl FnOnce(&mut Pipeline<B>) -> Result<()>,
 ) -> Result<TableRow>
 where
@@ -107,7 +184,10 @@ where
         and_: None,
         anl: None,
         dpp: None,
+        ren: None,
+        mesh: None,
     };
+    let mut looks = look.then(|| FrameLook::new(&scene)).transpose()?;
     let mut p = Pipeline::with_backend(scene, b)?;
     prepare(&mut p)?;
     let mut stats: Vec<FrameStats> = Vec::new();
@@ -115,6 +195,11 @@ where
         let fo = p.step_frame()?;
         eprint!("\r{name}: frame {k}   ");
         if k >= a.warmup {
+            if let Some(l) = looks.as_mut() {
+                if (k - a.warmup).is_multiple_of(RENDER_EVERY) {
+                    l.measure(&p, fo.stats.time)?;
+                }
+            }
             stats.push(fo.stats);
         }
     }
@@ -161,19 +246,21 @@ where
         and_: multi.then(|| med(&|s| s.and_)),
         anl: multi.then(|| med(&|s| s.anl)),
         dpp: (multi && diffuse).then(|| med(&|s| s.dpp)),
+        ren: looks.as_ref().map(|l| median(l.ren.clone())),
+        mesh: looks.as_ref().map(|l| median(l.mesh.clone())),
         ..row0
     })
 }
 
-fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs) -> Result<TableRow> {
+fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs, look: bool) -> Result<TableRow> {
     match backend {
-        BackendChoice::Cpu => measure(scene, spindrift_cpu::CpuBackend::new(), a, |_| Ok(())),
+        BackendChoice::Cpu => measure(scene, spindrift_cpu::CpuBackend::new(), a, look, |_| Ok(())),
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
                 // The same stages on the GPU as `run --backend wgpu`: analysis, capture and
                 // peeling, the diffuse stage (FLIP stays on the CPU).
-                measure(scene, spindrift_wgpu::WgpuBackend::new()?, a, |p| {
+                measure(scene, spindrift_wgpu::WgpuBackend::new()?, a, look, |p| {
                     p.use_gpu_capture();
                     p.use_gpu_diffuse()
                 })
@@ -184,7 +271,7 @@ fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs) -> Result<Tab
     }
 }
 
-const HEADER: [&str; 16] = [
+const HEADER: [&str; 18] = [
     "scene",
     "#FP",
     "GR",
@@ -201,6 +288,8 @@ const HEADER: [&str; 16] = [
     "AND",
     "ANL",
     "DPP",
+    "REN",
+    "MESH",
 ];
 
 /// The paper's #DPM (Table 1; its #DPM and DBR cells are printed swapped) for a preset.
@@ -233,6 +322,8 @@ fn cells(r: &TableRow) -> Vec<String> {
         o(r.and_),
         o(r.anl),
         o(r.dpp),
+        o(r.ren),
+        o(r.mesh),
     ]
 }
 
@@ -297,11 +388,11 @@ pub fn table1(backend: BackendChoice, a: &TableArgs) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     let mut rows = Vec::new();
     for s in scenes {
-        rows.push(measure_on(s, backend, a)?);
+        rows.push(measure_on(s, backend, a, true)?);
     }
     emit(
         &format!(
-            "Table 1 ({backend:?}): medians over {} frames after {} warm-up frames, ms per frame",
+            "Table 1 ({backend:?}): medians over {} frames after {} warm-up frames, ms per frame (REN: CPU render at 1280×720, MESH: surface mesh, every {RENDER_EVERY}th timed frame)",
             a.frames, a.warmup
         ),
         &rows,
@@ -328,7 +419,7 @@ pub fn table2(backend: BackendChoice, a: &TableArgs) -> Result<()> {
     }
     let mut rows = Vec::new();
     for s in scenes {
-        rows.push(measure_on(s, backend, a)?);
+        rows.push(measure_on(s, backend, a, false)?);
     }
     emit(
         &format!(

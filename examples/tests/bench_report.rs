@@ -57,7 +57,9 @@ fn table1_reports_every_stage_the_scene_runs() {
             "λ/d_p",
             "AND",
             "ANL",
-            "DPP"
+            "DPP",
+            "REN",
+            "MESH"
         ]
     );
     assert_eq!(row.len(), head.len());
@@ -71,7 +73,9 @@ fn table1_reports_every_stage_the_scene_runs() {
     // The dam break has no solids: the paper's Other (solid work) did not run.
     assert_eq!(col("Other"), "–");
     // #D = 4 with whitewater: every stage ran and took time, capture and peeling too.
-    for stage in ["FLIP", "AN", "DP", "CAP", "AND", "ANL", "DPP"] {
+    for stage in [
+        "FLIP", "AN", "DP", "CAP", "AND", "ANL", "DPP", "REN", "MESH",
+    ] {
         let v: f64 = col(stage)
             .parse()
             .unwrap_or_else(|_| panic!("{stage}: {}", col(stage)));
