@@ -836,7 +836,7 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
     match a.backend {
         BackendChoice::Cpu => {
             let e = Enhancer::with_backend(p.config, spindrift_cpu::CpuBackend::new())?;
-            enhance_frames(e, p, &a.output, a.out.force)
+            enhance_frames(e, p, &a.output, a.out.force, a.backend)
         }
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
@@ -845,7 +845,7 @@ pub fn main(a: EnhanceArgs) -> Result<()> {
                 let mut e = Enhancer::with_backend(p.config, g)?;
                 e.use_gpu_capture();
                 e.use_gpu_diffuse()?;
-                enhance_frames(e, p, &a.output, a.out.force)
+                enhance_frames(e, p, &a.output, a.out.force, a.backend)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
@@ -860,12 +860,13 @@ fn enhance_frames<B: AnalysisBackend>(
     p: Plan,
     out: &Path,
     force: bool,
+    backend: BackendChoice,
 ) -> Result<()>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
     let dir = OutputDir::prepare(out, force)?;
-    let render = render_step(&p, out)?;
+    let render = render_step(&p, out, backend)?;
     let mut done = 0;
     // `write_frames` takes the enhancer and drops it before the render allocates its images.
     let res = write_frames(e, p, out, &mut done)
@@ -884,7 +885,11 @@ where
 
 /// `--set render.enabled=true`: the render of the output over the input particles (PLY
 /// only: the renderer reads PLY), the frames matched as `output.ply_every` wrote them.
-fn render_step(p: &Plan, out: &Path) -> Result<Option<crate::render::RunRender>> {
+fn render_step(
+    p: &Plan,
+    out: &Path,
+    backend: BackendChoice,
+) -> Result<Option<crate::render::RunRender>> {
     let st = &p.settings;
     if !st.render.enabled {
         return Ok(None);
@@ -902,6 +907,7 @@ fn render_step(p: &Plan, out: &Path) -> Result<Option<crate::render::RunRender>>
         place,
         out,
         spindrift_render::sequence::FluidInput::Files(files),
+        backend,
     )
 }
 

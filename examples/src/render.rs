@@ -2,6 +2,7 @@
 //! written by `run` or `enhance`, and the `[render]` hook of `run`. Argument parsing only:
 //! the work is `spindrift_render` (a library an engine can call without files).
 
+use crate::backend::BackendChoice;
 use crate::scene::{self, Scene};
 use anyhow::{anyhow, bail, Result};
 use glam::Vec3;
@@ -56,6 +57,10 @@ pub struct RenderArgs {
     /// Movie: auto (MP4 with ffmpeg, else GIF), mp4, gif, none.
     #[arg(long, default_value = "auto")]
     pub movie: String,
+    /// Renderer: cpu (rayon, the reference) or wgpu (the raster pipeline; needs the `wgpu`
+    /// feature and a Vulkan adapter).
+    #[arg(long, value_enum, default_value_t = BackendChoice::Cpu)]
+    pub backend: BackendChoice,
     /// Frames per second of the movie [stats.jsonl or 30].
     #[arg(long)]
     pub fps: Option<f64>,
@@ -81,6 +86,17 @@ fn domain6(s: &str) -> Result<[f32; 6], String> {
         .map_err(|e| format!("`{s}`: {e}"))?;
     v.try_into()
         .map_err(|_| format!("`{s}`: expected six numbers"))
+}
+
+/// The renderer of `backend` (an error when this build has no wgpu).
+pub fn renderer_for(backend: BackendChoice) -> Result<spindrift_render::RendererFactory> {
+    match backend {
+        BackendChoice::Cpu => Ok(spindrift_render::cpu_renderer),
+        #[cfg(feature = "wgpu")]
+        BackendChoice::Wgpu => Ok(spindrift_render_wgpu::gpu_renderer),
+        #[cfg(not(feature = "wgpu"))]
+        BackendChoice::Wgpu => Err(crate::backend::wgpu_unavailable()),
+    }
 }
 
 /// One line for a library error (its Display already names the cause; anyhow's chain would
@@ -152,6 +168,7 @@ pub fn main(a: RenderArgs) -> Result<()> {
             mesh_params: MeshParams::default(),
         },
         every: 1,
+        renderer: Some(renderer_for(a.backend)?),
     };
     if let Some(s) = &sc {
         opts.domain = opts
@@ -176,8 +193,9 @@ pub fn main(a: RenderArgs) -> Result<()> {
     }
     let p = &rep.passes;
     println!(
-        "{} frames rendered into {} (render_NNNN.png{}{}): mean {:.1} ms/frame (background {:.1}, splat {:.1}, smooth {:.1}, shade {:.1}, whitewater {:.1}, composite {:.1}){}",
+        "{} frames rendered by {} into {} (render_NNNN.png{}{}): mean {:.1} ms/frame (background {:.1}, splat {:.1}, smooth {:.1}, shade {:.1}, whitewater {:.1}, composite {:.1}){}",
         rep.frames,
+        rep.backend,
         opts.outputs.dir.display(),
         if a.mesh { ", surface_NNNN.ply" } else { "" },
         if a.pov { ", scene_NNNN.pov" } else { "" },
@@ -219,7 +237,7 @@ pub struct Placement {
 
 impl RunRender {
     /// `None` unless the scene's `[render]` is enabled.
-    pub fn new(s: &Scene, out: &Path) -> Result<Option<RunRender>> {
+    pub fn new(s: &Scene, out: &Path, backend: BackendChoice) -> Result<Option<RunRender>> {
         let max = Vec3::from_array(s.flip.grid.size());
         let place = Placement {
             domain: (Vec3::ZERO, max),
@@ -227,7 +245,7 @@ impl RunRender {
             fps: s.fps,
             solids: solids(s),
         };
-        RunRender::with(&s.render, place, out, FluidInput::Folder)
+        RunRender::with(&s.render, place, out, FluidInput::Folder, backend)
     }
 
     /// `None` unless `sec` is enabled: renders `out`'s diffuse frames over `fluid`.
@@ -236,10 +254,12 @@ impl RunRender {
         place: Placement,
         out: &Path,
         fluid: FluidInput,
+        backend: BackendChoice,
     ) -> Result<Option<RunRender>> {
         if !sec.enabled {
             return Ok(None);
         }
+        let renderer = renderer_for(backend)?;
         let (min, max) = place.domain;
         sec.camera(min, max).map_err(one_line)?;
         let opts = FolderOptions {
@@ -261,6 +281,7 @@ impl RunRender {
                 mesh_params: MeshParams::default(),
             },
             every: sec.every,
+            renderer: Some(renderer),
         };
         Ok(Some(RunRender { opts }))
     }
@@ -272,8 +293,9 @@ impl RunRender {
         let rep = render_folder(&self.opts.outputs.dir, &self.opts).map_err(one_line)?;
         let p = &rep.passes;
         Ok(format!(
-            "rendered {} frames at {}×{} in {:.1} s ({:.0} ms/frame: background {:.0}, splat {:.0}, smooth {:.0}, shade {:.0}, whitewater {:.0}, composite {:.0}); movie: {}",
+            "rendered {} frames ({}) at {}×{} in {:.1} s ({:.0} ms/frame: background {:.0}, splat {:.0}, smooth {:.0}, shade {:.0}, whitewater {:.0}, composite {:.0}); movie: {}",
             rep.frames,
+            rep.backend,
             self.opts.size[0],
             self.opts.size[1],
             t.elapsed().as_secs_f64(),

@@ -385,7 +385,7 @@ pub fn main(a: RunArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
     match a.backend {
-        BackendChoice::Cpu => run_frames(Pipeline::new(scene)?, &out_dir, a.out.force),
+        BackendChoice::Cpu => run_frames(Pipeline::new(scene)?, &out_dir, a.out.force, a.backend),
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
@@ -395,7 +395,7 @@ pub fn main(a: RunArgs) -> Result<()> {
                 let mut pipe = Pipeline::with_backend(scene, g)?;
                 pipe.use_gpu_capture();
                 pipe.use_gpu_diffuse()?;
-                run_frames(pipe, &out_dir, a.out.force)
+                run_frames(pipe, &out_dir, a.out.force, a.backend)
             }
             #[cfg(not(feature = "wgpu"))]
             Err(crate::backend::wgpu_unavailable())
@@ -419,7 +419,13 @@ impl Pipeline<spindrift_wgpu::WgpuBackend> {
 
 /// Runs every frame of the scene and writes its outputs; a failure removes them
 /// ([`OutputDir::abandon`]).
-fn run_frames<B: AnalysisBackend>(pipe: Pipeline<B>, out_dir: &Path, force: bool) -> Result<()>
+/// With `[render]`, the frames are rendered on `backend` too.
+fn run_frames<B: AnalysisBackend>(
+    pipe: Pipeline<B>,
+    out_dir: &Path,
+    force: bool,
+    backend: BackendChoice,
+) -> Result<()>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
 {
@@ -432,7 +438,7 @@ where
     );
     let mut done = 0;
     let start = Instant::now();
-    let render = crate::render::RunRender::new(pipe.scene(), out_dir)?;
+    let render = crate::render::RunRender::new(pipe.scene(), out_dir, backend)?;
     // `write_frames` takes the pipeline and drops it before the render allocates its images.
     let res = write_frames(pipe, out_dir, &mut done).and_then(|summary| {
         let secs = start.elapsed().as_secs_f64();

@@ -49,7 +49,10 @@ fn run_render_writes_the_frames_and_a_movie_as_render_does() {
         ]
     );
     assert!(out.join("movie.gif").is_file());
-    assert!(said.contains("rendered 4 frames at 96×64 in "), "{said}");
+    assert!(
+        said.contains("rendered 4 frames (cpu) at 96×64 in "),
+        "{said}"
+    );
     assert!(said.contains("movie: movie.gif"), "{said}");
     assert!(said.contains("render_*.png: 4"), "{said}");
     let img = image::open(out.join("render_0003.png")).unwrap().to_rgb8();
@@ -179,7 +182,7 @@ fn enhance_render_draws_the_whitewater_over_the_input_particles() {
         names(&out, "render_"),
         ["render_0000.png", "render_0001.png", "render_0002.png"]
     );
-    assert!(said.contains("rendered 3 frames at 96×64"), "{said}");
+    assert!(said.contains("rendered 3 frames (cpu) at 96×64"), "{said}");
     // Every other input frame written: the renders follow the written frames.
     let out2 = t.path().join("enh2");
     let b2: Vec<&str> = base
@@ -220,4 +223,82 @@ fn enhance_render_draws_the_whitewater_over_the_input_particles() {
     assert!(!r.status.success());
     assert!(e.contains("needs .ply particle files"), "{e}");
     assert!(!t.path().join("enh3").exists());
+}
+
+/// PSNR (dB) of two 8-bit images of one size.
+fn psnr(a: &Path, b: &Path) -> f64 {
+    let (a, b) = (
+        image::open(a).unwrap().to_rgb8(),
+        image::open(b).unwrap().to_rgb8(),
+    );
+    assert_eq!(a.dimensions(), b.dimensions());
+    let mse = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(&x, &y)| (x as f64 - y as f64).powi(2))
+        .sum::<f64>()
+        / a.as_raw().len() as f64;
+    if mse == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    }
+}
+
+#[test]
+fn render_backend_wgpu_matches_the_cpu_or_is_refused() {
+    let t = tempfile::tempdir().unwrap();
+    let run = t.path().join("run");
+    let r = run.to_str().unwrap();
+    ok(&[
+        &["run", "dam-break", "--frames", "3", "--output", r][..],
+        &SMALL,
+    ]
+    .concat());
+    let render = |backend: &str, out: &Path| {
+        spindrift(&[
+            "render",
+            r,
+            "--scene",
+            "dam-break",
+            "--particle-diameter",
+            "0.04",
+            "--width",
+            "160",
+            "--height",
+            "90",
+            "--movie",
+            "none",
+            "--backend",
+            backend,
+            "--output",
+            out.to_str().unwrap(),
+        ])
+    };
+    let cpu = t.path().join("cpu");
+    assert!(render("cpu", &cpu).status.success());
+    let gpu = t.path().join("gpu");
+    let g = render("wgpu", &gpu);
+    let err = String::from_utf8_lossy(&g.stderr);
+    if !cfg!(feature = "wgpu") {
+        assert!(!g.status.success());
+        assert!(err.contains("without the wgpu backend"), "{err}");
+        return;
+    }
+    if !g.status.success()
+        && std::env::var("CI").as_deref() != Ok("true")
+        && err.contains("adapter")
+    {
+        eprintln!("skipped: {err}");
+        return;
+    }
+    assert!(g.status.success(), "{err}");
+    let said = String::from_utf8_lossy(&g.stdout);
+    assert!(said.contains("rendered by wgpu ("), "{said}");
+    for n in names(&cpu, "render_") {
+        let db = psnr(&cpu.join(&n), &gpu.join(&n));
+        println!("{n}: wgpu vs cpu PSNR {db:.1} dB");
+        assert!(db >= 35.0, "{n}: PSNR {db:.1} dB");
+    }
 }

@@ -35,3 +35,13 @@ impl GpuRenderError {
         }
     }
 }
+
+impl From<GpuRenderError> for RenderError {
+    /// Invalid input stays itself; the device's failures become [`RenderError::Device`].
+    fn from(e: GpuRenderError) -> Self {
+        match e {
+            GpuRenderError::Render(r) => r,
+            other => RenderError::Device(other.to_string()),
+        }
+    }
+}

@@ -63,4 +63,4 @@ mod splat;
 mod whitewater;
 
 pub use error::GpuRenderError;
-pub use renderer::{GpuBuffers, GpuRenderer};
+pub use renderer::{gpu_renderer, GpuBuffers, GpuRenderer};

@@ -254,3 +254,34 @@ impl GpuRenderer {
             .collect())
     }
 }
+
+impl spindrift_render::FrameRenderer for GpuRenderer {
+    fn render_frame(
+        &mut self,
+        domain: &Domain,
+        frame: &Frame,
+    ) -> Result<RgbImage, spindrift_render::RenderError> {
+        Ok(self.render(domain, frame)?)
+    }
+    fn pass_timings(&self) -> PassTimings {
+        self.timings
+    }
+    fn frame_view(&self) -> &View {
+        self.view()
+    }
+    fn frame_look(&self) -> &Look {
+        self.look()
+    }
+    fn backend_name(&self) -> String {
+        format!("wgpu ({})", self.adapter_name())
+    }
+}
+
+/// The wgpu renderer as a [`spindrift_render::RendererFactory`] (for
+/// `spindrift_render::sequence`: `FolderOptions::renderer`, `FrameWriter::with_renderer`).
+pub fn gpu_renderer(
+    camera: Camera,
+    look: Look,
+) -> Result<Box<dyn spindrift_render::FrameRenderer>, spindrift_render::RenderError> {
+    Ok(Box::new(GpuRenderer::new(camera, look)?))
+}

@@ -32,6 +32,7 @@ fn main() {
             mesh_params: MeshParams::default(),
         },
         every: 1,
+        renderer: None,
     };
     match render_folder(&PathBuf::from(&a[1]), &opts) {
         Ok(r) => println!(

@@ -246,7 +246,9 @@ pub fn render_folder(dir: &Path, opts: &FolderOptions) -> Result<FolderReport, R
         cam.fov_deg = f;
     }
     let fps = out.fps;
-    let mut w = FrameWriter::new(cam, opts.look.clone(), domain, out)?;
+    let make = opts.renderer.unwrap_or(crate::renderer::cpu_renderer);
+    let mut w = FrameWriter::with_renderer(make, cam, opts.look.clone(), domain, out)?;
+    rep.backend = w.renderer().backend_name();
     for (n, f, d) in &frames {
         let fluid = match f {
             Some(f) => read_fluid(f)?,

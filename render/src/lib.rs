@@ -34,7 +34,7 @@ pub mod whitewater;
 
 pub use camera::{Camera, View};
 pub use config::RenderSection;
-pub use renderer::{PassTimings, Renderer};
+pub use renderer::{cpu_renderer, FrameRenderer, PassTimings, Renderer, RendererFactory};
 pub use scene::{Class, DiffusePoint, Domain, Frame, Look, Solid, SolidTrack};
 
 /// Everything that can go wrong.
@@ -68,6 +68,9 @@ pub enum RenderError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The render device (a GPU backend) failed or is missing.
+    #[error("render device: {0}")]
+    Device(String),
     /// Image encoding failed.
     #[error("{path}: {msg}")]
     Image {

@@ -61,6 +61,48 @@ pub struct Buffers {
     scratch: Vec<f32>,
 }
 
+/// What renders a frame: the CPU [`Renderer`] here, the wgpu raster renderer in
+/// `spindrift-render-wgpu`. [`crate::sequence`] renders a folder through it.
+pub trait FrameRenderer {
+    /// Renders one frame of `domain` into an 8-bit sRGB image.
+    fn render_frame(&mut self, domain: &Domain, frame: &Frame) -> Result<RgbImage, RenderError>;
+    /// Pass timings of the last frame.
+    fn pass_timings(&self) -> PassTimings;
+    /// The camera with its basis.
+    fn frame_view(&self) -> &View;
+    /// The look.
+    fn frame_look(&self) -> &Look;
+    /// Which backend renders (`"cpu"`, or the adapter's name).
+    fn backend_name(&self) -> String;
+}
+
+/// Builds the renderer of a sequence for its camera and look (the CPU's is
+/// [`cpu_renderer`]).
+pub type RendererFactory = fn(Camera, Look) -> Result<Box<dyn FrameRenderer>, RenderError>;
+
+/// The CPU [`Renderer`] as a [`RendererFactory`].
+pub fn cpu_renderer(camera: Camera, look: Look) -> Result<Box<dyn FrameRenderer>, RenderError> {
+    Ok(Box::new(Renderer::new(camera, look)?))
+}
+
+impl FrameRenderer for Renderer {
+    fn render_frame(&mut self, domain: &Domain, frame: &Frame) -> Result<RgbImage, RenderError> {
+        self.render(domain, frame)
+    }
+    fn pass_timings(&self) -> PassTimings {
+        self.timings
+    }
+    fn frame_view(&self) -> &View {
+        &self.view
+    }
+    fn frame_look(&self) -> &Look {
+        &self.look
+    }
+    fn backend_name(&self) -> String {
+        "cpu".into()
+    }
+}
+
 /// A CPU renderer for one camera and look.
 pub struct Renderer {
     view: View,

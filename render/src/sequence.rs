@@ -14,7 +14,7 @@ use crate::mesh::{reconstruct, write_ply, MeshParams, TriMesh};
 use crate::movie::{write_movie, MovieFormat};
 use crate::ply::read_vertices;
 use crate::pov::{write_pov, PovFrame};
-use crate::renderer::{PassTimings, Renderer};
+use crate::renderer::{cpu_renderer, FrameRenderer, PassTimings, RendererFactory};
 use crate::scene::{Class, DiffusePoint, Domain, Frame, Look};
 use crate::RenderError;
 use glam::Vec3;
@@ -51,15 +51,26 @@ pub struct FrameReport {
 
 /// Renders frames one after another into an output folder.
 pub struct FrameWriter {
-    renderer: Renderer,
+    renderer: Box<dyn FrameRenderer>,
     domain: Domain,
     out: Outputs,
     pngs: Vec<PathBuf>,
 }
 
 impl FrameWriter {
-    /// A writer for `camera`, `look` and `domain` (the folder is created).
+    /// A writer for `camera`, `look` and `domain` (the folder is created), on the CPU.
     pub fn new(
+        camera: Camera,
+        look: Look,
+        domain: Domain,
+        out: Outputs,
+    ) -> Result<FrameWriter, RenderError> {
+        Self::with_renderer(cpu_renderer, camera, look, domain, out)
+    }
+
+    /// The same on the renderer `make` builds.
+    pub fn with_renderer(
+        make: RendererFactory,
         camera: Camera,
         look: Look,
         domain: Domain,
@@ -71,26 +82,26 @@ impl FrameWriter {
             source,
         })?;
         Ok(FrameWriter {
-            renderer: Renderer::new(camera, look)?,
+            renderer: make(camera, look)?,
             domain,
             out,
             pngs: Vec::new(),
         })
     }
 
-    /// The renderer (its camera, look, buffers and last timings).
-    pub fn renderer(&self) -> &Renderer {
-        &self.renderer
+    /// The renderer (its camera, look and last timings).
+    pub fn renderer(&self) -> &dyn FrameRenderer {
+        self.renderer.as_ref()
     }
 
     /// Renders and writes frame number `n`.
     pub fn write_frame(&mut self, n: u32, frame: &Frame) -> Result<FrameReport, RenderError> {
-        let img = self.renderer.render(&self.domain, frame)?;
+        let img = self.renderer.render_frame(&self.domain, frame)?;
         let png = self.out.dir.join(format!("render_{n:04}.png"));
         save_png(&png, &img)?;
         self.pngs.push(png);
         let mut rep = FrameReport {
-            passes: self.renderer.timings,
+            passes: self.renderer.pass_timings(),
             ..FrameReport::default()
         };
         if self.out.mesh || self.out.pov {
@@ -113,12 +124,12 @@ impl FrameWriter {
     }
 
     fn pov(&self, n: u32, frame: &Frame, mesh: &TriMesh) -> Result<(), RenderError> {
-        let look = self.renderer.look();
+        let look = self.renderer.frame_look();
         let d_p = self.domain.particle_diameter;
         write_pov(
             &self.out.dir.join(format!("scene_{n:04}.pov")),
             &PovFrame {
-                camera: &self.renderer.view().camera,
+                camera: &self.renderer.frame_view().camera,
                 domain: &self.domain,
                 surface: mesh,
                 diffuse: frame.diffuse,
@@ -256,6 +267,8 @@ pub struct FolderOptions {
     pub outputs: Outputs,
     /// Render only the frames whose number is a multiple of this (0 or 1: every frame).
     pub every: u32,
+    /// The renderer (None: the CPU's).
+    pub renderer: Option<RendererFactory>,
 }
 
 /// The summary of [`render_folder`].
@@ -275,6 +288,8 @@ pub struct FolderReport {
     pub passes: PassTimings,
     /// Mean mesh time (ms).
     pub mesh_ms: f64,
+    /// Which backend rendered (`"cpu"` or the adapter's name).
+    pub backend: String,
 }
 
 pub use crate::folder::render_folder;

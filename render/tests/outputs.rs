@@ -78,6 +78,7 @@ fn a_folder_renders_to_frames_and_a_gif_with_derived_domain_and_diameter() {
             mesh_params: MeshParams::default(),
         },
         every: 1,
+        renderer: None,
     };
     let rep = render_folder(dir.path(), &opts).unwrap();
     let d = rep.domain.unwrap();
