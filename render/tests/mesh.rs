@@ -48,6 +48,71 @@ fn a_particle_ball_meshes_watertight_at_its_radius() {
     assert_eq!(back.count, mesh.vertices.len());
     assert!(back.present.iter().all(|&p| p));
     assert_eq!(back.values[0] as f32, mesh.vertices[0].x);
+    meshio_reads(&path, &mesh, c, r_vol, d_p);
+}
+
+/// A Python with meshio (Debian's `python3-meshio`, which `.ci/run` installs): `python3`,
+/// else the system's `/usr/bin/python3`.
+fn python_with_meshio() -> Option<&'static str> {
+    ["python3", "/usr/bin/python3"].into_iter().find(|py| {
+        std::process::Command::new(py)
+            .args(["-c", "import meshio, numpy"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+/// meshio (a third-party reader) reads the PLY: the same vertex and triangle counts, every
+/// edge shared by two triangles, the mean radius within 0.5 d_p of the ball's.
+fn meshio_reads(
+    path: &std::path::Path,
+    mesh: &spindrift_render::mesh::TriMesh,
+    c: Vec3,
+    r: f32,
+    d_p: f32,
+) {
+    let Some(py) = python_with_meshio() else {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true: meshio is missing (apt-get install python3-meshio)"
+        );
+        eprintln!("skipped: no python3 with meshio");
+        return;
+    };
+    let script = format!(
+        "import meshio, numpy as np, sys\n\
+         m = meshio.read(sys.argv[1])\n\
+         t = m.cells_dict['triangle']\n\
+         e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)\n\
+         _, k = np.unique(e, axis=0, return_counts=True)\n\
+         r = np.linalg.norm(m.points - np.array([{}, {}, {}]), axis=1).mean()\n\
+         print(len(m.points), len(t), int((k != 2).sum()), r)\n",
+        c.x, c.y, c.z
+    );
+    let o = std::process::Command::new(py)
+        .args(["-c", &script])
+        .arg(path)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "meshio: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let f: Vec<f64> = said
+        .split_whitespace()
+        .map(|w| w.parse().unwrap())
+        .collect();
+    println!("meshio: {said}");
+    assert_eq!(f[0] as usize, mesh.vertices.len());
+    assert_eq!(f[1] as usize, mesh.triangles.len());
+    assert_eq!(f[2], 0.0, "edges not shared by two triangles");
+    assert!(
+        (f[3] as f32 - r).abs() < 0.5 * d_p,
+        "meshio radius {} vs {r}",
+        f[3]
+    );
 }
 
 #[test]
