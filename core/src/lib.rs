@@ -87,6 +87,7 @@ pub mod guided;
 pub mod image;
 pub mod level;
 pub mod math;
+pub mod optics;
 pub mod params;
 pub mod particles;
 pub mod reduce;

@@ -1,4 +1,4 @@
-// optics.rs, line for line: Fresnel, Beer–Lambert, the procedural sky, the sun.
+// spindrift_core::optics (re-exported by render/src/optics.rs), line for line: Fresnel, Beer–Lambert, the procedural sky, the sun.
 
 // optics::WATER_F0.
 const WATER_F0: f32 = 0.02;

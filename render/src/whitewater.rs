@@ -24,15 +24,6 @@ pub struct DepthTest<'a> {
     pub d_p: f32,
 }
 
-/// The radial profile of a class's sprite at `q = (distance / r)²`.
-fn profile(class: u8, q: f32) -> f32 {
-    match class {
-        0 => (1.0 - q).sqrt(),                   // spray: a lit droplet
-        1 => (-3.0 * q).exp() - (-3.0f32).exp(), // foam: a soft Gaussian blob
-        _ => 0.4 + 0.6 * q,                      // bubble: a brighter rim
-    }
-}
-
 /// Accumulates the densities of spray, foam and bubbles into `dens` (one `[f32; 3]` per
 /// pixel); `s.tag` is the class code.
 pub fn splat_diffuse(
@@ -75,7 +66,8 @@ pub fn splat_diffuse(
                     } else {
                         1.0
                     };
-                    band[(y - y0) * width + x][c] += area * profile(s.tag, q) * vis;
+                    band[(y - y0) * width + x][c] +=
+                        area * crate::optics::sprite_profile(s.tag, q) * vis;
                 });
             }
         });
@@ -91,7 +83,7 @@ pub fn composite(color: &mut [Vec3], dens: &[[f32; 3]]) {
         .zip(dens.par_iter())
         .for_each(|(c, d)| {
             for k in [2usize, 1, 0] {
-                let a = 1.0 - (-d[k]).exp();
+                let a = crate::optics::density_opacity(d[k]);
                 *c = c.lerp(Vec3::from_array(COLORS[k]), a);
             }
         });
