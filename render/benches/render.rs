@@ -62,6 +62,9 @@ fn bench(c: &mut Criterion) {
     };
     let mut runs: Vec<PassTimings> = Vec::new();
     for _ in 0..9 {
+        // A single frame: the background is traced every time (a sequence with static
+        // solids traces it once; `render_sequence_median_ms` below).
+        r.forget_background();
         r.render(&dom, &frame).expect("render");
         runs.push(r.timings);
     }
@@ -83,6 +86,17 @@ fn bench(c: &mut Criterion) {
         med(&|t| t.whitewater),
         med(&|t| t.composite)
     );
+    let mut seq: Vec<f64> = (0..9)
+        .map(|_| {
+            r.render(&dom, &frame).expect("render");
+            r.timings.total()
+        })
+        .collect();
+    seq.sort_by(f64::total_cmp);
+    println!(
+        "render in a sequence (background traced once): render_sequence_median_ms={:.1}",
+        seq[4]
+    );
     let mut ms: Vec<f64> = (0..3)
         .map(|_| {
             let t = std::time::Instant::now();
@@ -101,7 +115,10 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("render");
     g.sample_size(10);
     g.bench_function("render_1280x720_250k_100k", |b| {
-        b.iter(|| r.render(&dom, &frame).expect("render"))
+        b.iter(|| {
+            r.forget_background();
+            r.render(&dom, &frame).expect("render")
+        })
     });
     g.finish();
 }

@@ -112,6 +112,9 @@ pub struct Renderer {
     /// Pass timings of the last frame.
     pub timings: PassTimings,
     srgb: SrgbTable,
+    /// The domain and solids `buffers.bg` was traced for: a sequence with static solids
+    /// traces its background once (the camera and look are fixed per renderer).
+    bg_for: Option<(Domain, Vec<crate::scene::Solid>)>,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -140,6 +143,7 @@ impl Renderer {
             buffers,
             timings: PassTimings::default(),
             srgb: SrgbTable::default(),
+            bg_for: None,
         })
     }
 
@@ -153,6 +157,12 @@ impl Renderer {
         &self.look
     }
 
+    /// Forgets the traced background, so the next frame traces it again (benchmarks of a
+    /// single frame).
+    pub fn forget_background(&mut self) {
+        self.bg_for = None;
+    }
+
     /// Renders one frame of `domain` into an 8-bit sRGB image.
     pub fn render(&mut self, domain: &Domain, frame: &Frame) -> Result<RgbImage, RenderError> {
         domain.validate()?;
@@ -162,7 +172,14 @@ impl Renderer {
         let r = 0.5 * d_p;
 
         let t = Instant::now();
-        background::background(view, domain, frame.solids, look, &mut b.bg, &mut b.bg_depth);
+        let same = self
+            .bg_for
+            .as_ref()
+            .is_some_and(|(d, so)| d == domain && so.as_slice() == frame.solids);
+        if !same {
+            background::background(view, domain, frame.solids, look, &mut b.bg, &mut b.bg_depth);
+            self.bg_for = Some((*domain, frame.solids.to_vec()));
+        }
         self.timings.background = ms(t);
 
         let t = Instant::now();

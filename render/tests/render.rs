@@ -240,3 +240,40 @@ fn whitewater_is_drawn_in_front_and_dimmed_behind_the_surface() {
     assert!(above > 0.0 && below < 0.5 * above && below > 0.0 && bubble > 0.0);
     assert_eq!(under_floor, 0.0);
 }
+
+/// A sequence traces its background once while the solids stand still and again when they
+/// move: every frame is the image a fresh renderer makes of it.
+#[test]
+fn the_background_is_reused_only_while_the_solids_stand_still() {
+    use spindrift_render::Solid;
+    let (fluid, d_p) = common::ball(Vec3::new(0.5, 0.3, 0.5), 0.1, 0.02);
+    let dom = Domain {
+        min: Vec3::ZERO,
+        max: Vec3::ONE,
+        particle_diameter: d_p,
+    };
+    let cam = Camera::three_quarter(dom.min, dom.max, 96, 64);
+    let sphere = |x: f32| Solid::Sphere {
+        center: Vec3::new(x, 0.2, 0.3),
+        radius: 0.1,
+    };
+    let frames = [sphere(0.2), sphere(0.2), sphere(0.6), sphere(0.6)];
+    let mut seq = Renderer::new(cam, Look::default()).unwrap();
+    let mut images = Vec::new();
+    for (k, s) in frames.iter().enumerate() {
+        let solids = [s.clone()];
+        let f = Frame {
+            fluid: &fluid,
+            diffuse: &[],
+            solids: &solids,
+        };
+        let got = seq.render(&dom, &f).unwrap();
+        let want = Renderer::new(cam, Look::default())
+            .unwrap()
+            .render(&dom, &f)
+            .unwrap();
+        assert_eq!(got, want, "frame {k}");
+        images.push(got);
+    }
+    assert_ne!(images[1], images[2], "the moved sphere must show");
+}
