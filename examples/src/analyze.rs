@@ -1,13 +1,14 @@
 //! `spindrift analyze`: space and time–space analysis over a sequence of depth frames.
 
 use crate::backend::BackendChoice;
-use crate::io::{finite_range, heat_map_png, read_npy, write_atomic, write_npy_f32};
 use crate::outdir::OutputDir;
 use anyhow::{anyhow, bail, Context, Result};
 use spindrift_core::analysis::Analyzer;
 use spindrift_core::params::SetError;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
+use spindrift_pipeline::io::{read_npy, write_atomic, write_npy_f32};
+use spindrift_pipeline::preview::{finite_range, heat_map_png};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -105,7 +106,12 @@ pub fn load_frames(depth: &str, velocity: Option<&str>) -> Result<(Dims, Vec<Fra
             ),
             _ => {}
         }
-        crate::limits::check_values(dp, a.to_f32().iter().map(|&v| v as f64), s[1], 1)?;
+        spindrift_pipeline::limits::check_values(
+            dp,
+            a.to_f32().iter().map(|&v| v as f64),
+            s[1],
+            1,
+        )?;
         let depth = a.to_f32();
         let velocity = match &vpaths {
             Some(vp) => {
@@ -121,7 +127,12 @@ pub fn load_frames(depth: &str, velocity: Option<&str>) -> Result<(Dims, Vec<Fra
                     );
                 }
                 let v = va.to_f32();
-                crate::limits::check_values(&vp[k], v.iter().map(|&c| c as f64), s[1], 3)?;
+                spindrift_pipeline::limits::check_values(
+                    &vp[k],
+                    v.iter().map(|&c| c as f64),
+                    s[1],
+                    3,
+                )?;
                 for (i, &d) in depth.iter().enumerate() {
                     if d.is_finite() && !(v[3 * i..3 * i + 3].iter().all(|c| c.is_finite())) {
                         bail!(
@@ -173,7 +184,9 @@ pub fn apply_sets(
                     AnalysisParams::KEYS.join(", ")
                 ),
                 Err(SetError::BadValue) => {
-                    return Err(crate::limits::bad_value(&format!("--set {k}"), k, v))
+                    return Err(
+                        spindrift_pipeline::limits::bad_value(&format!("--set {k}"), k, v).into(),
+                    )
                 }
             },
         }
@@ -192,7 +205,7 @@ pub fn main(a: AnalyzeArgs) -> Result<()> {
     }
     let mut params = AnalysisParams::default();
     let (ds, vr) = apply_sets(&a.set, &mut params)?;
-    crate::limits::check_solver(&params, "--set ")?;
+    spindrift_pipeline::limits::check_solver(&params, "--set ")?;
     let (dims, frames) = load_frames(&a.depth, a.velocity.as_deref())?;
     let depth_scale = ds.unwrap_or_else(|| {
         let m = frames[0]

@@ -105,7 +105,7 @@ pub fn main(a: BenchArgs) -> Result<()> {
         }) => {
             let img = match input {
                 Some(p) => {
-                    let a = crate::io::read_npy(&p)?;
+                    let a = spindrift_pipeline::io::read_npy(&p)?;
                     let s = a.shape().to_vec();
                     if s.len() != 2 {
                         bail!("{}: expected a 2-D array, found shape {s:?}", p.display());

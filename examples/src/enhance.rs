@@ -1,9 +1,9 @@
 //! `spindrift enhance`: spray, foam and bubbles for particle sequences from any simulator
 //! (SPH, FLIP in Blender or Houdini, FleX, …), by the same capture, peeling, analysis and
-//! diffuse stage as `spindrift run` ([`crate::enhancer::Enhancer`]).
+//! diffuse stage as `spindrift run` ([`spindrift_pipeline::Enhancer`]).
 //!
 //! ## Input
-//! `--particles` is a glob of `.ply` (ASCII or binary, [`crate::ply`]) or `.npy` (N×3 or
+//! `--particles` is a glob of `.ply` (ASCII or binary, [`spindrift_pipeline::ply`]) or `.npy` (N×3 or
 //! N×6) files, one frame each, ordered by name with runs of digits compared as numbers
 //! (`f_2` before `f_10`), `1/fps` apart. y is up. Every file is read and checked before
 //! anything is written: a bad file is a one-line error naming it, and no output appears.
@@ -60,18 +60,11 @@
 //! positions are in the input's world coordinates.
 //!
 //! (Over 600 lines: argument handling, input matching and the frame loop of one command,
-//! then its unit tests (line 985 on); moving the loop into the pipeline library is issue
-//! 13's work.)
+//! then its unit tests (line 1041 on); the loop drives the library's `Enhancer`, and
+//! moving the input matching into the library is left to issue 13's later items.)
 
 use crate::backend::BackendChoice;
-use crate::enhancer::{
-    write_diffuse_ply, write_frame_preview, write_heat_maps, DiffuseCounts, Enhancer,
-    EnhancerConfig, StatsLog,
-};
-use crate::io::write_atomic;
 use crate::outdir::OutputDir;
-use crate::ply::{read_particles, ParticleFrame};
-use crate::scene::{apply_set, DiffuseDef, OutputDef};
 use anyhow::{anyhow, bail, Context, Result};
 use glam::Vec3;
 use serde::Serialize;
@@ -81,6 +74,11 @@ use spindrift_core::params::SetError;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
 use spindrift_cpu::diffuse::{ply_file_name, Aabb, FluidGrid, ProjectedGrid, SceneGeometry};
+use spindrift_pipeline::io::{write_atomic, StatsLog};
+use spindrift_pipeline::ply::{read_particles, write_diffuse_ply, ParticleFrame};
+use spindrift_pipeline::preview::{write_frame_preview, write_heat_maps};
+use spindrift_pipeline::scene::{apply_set, DiffuseDef, OutputDef};
+use spindrift_pipeline::{DiffuseCounts, Enhancer, EnhancerConfig};
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -216,7 +214,7 @@ fn settings(sets: &[String]) -> Result<Settings> {
                                     AnalysisParams::KEYS.join(", ")
                                 ),
                                 Err(SetError::BadValue) => {
-                                    return Err(crate::limits::bad_value(&key, &k, &s))
+                                    return Err(spindrift_pipeline::limits::bad_value(&key, &k, &s).into())
                                 }
                             }
                         }
@@ -261,7 +259,7 @@ fn settings(sets: &[String]) -> Result<Settings> {
                         let sides: Vec<String> = v.clone().try_into().map_err(|_| {
                             anyhow!("domain.open: expected a list of sides, got {v}")
                         })?;
-                        st.open = crate::scene::open_sides(&sides)?;
+                        st.open = spindrift_pipeline::scene::open_sides(&sides)?;
                         continue;
                     }
                     if k != "gravity" {
@@ -642,7 +640,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     if !(dp.is_finite() && dp > 0.0) {
         bail!("--particle-diameter {dp}: must be positive");
     }
-    crate::limits::check_fps("--fps", a.fps)?;
+    spindrift_pipeline::limits::check_fps("--fps", a.fps)?;
     let pixel = a.pixel_size.unwrap_or(dp);
     if !(pixel.is_finite() && pixel > 0.0) {
         bail!("--pixel-size {pixel}: must be positive");
@@ -724,7 +722,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
         }
     };
     let size = domain.max - domain.min;
-    let max_side = crate::limits::MAX_EXTENT_DP * dp;
+    let max_side = spindrift_pipeline::limits::MAX_EXTENT_DP * dp;
     if size.max_element().is_nan() || size.max_element() > max_side {
         let from = if given.is_some() {
             "--domain"
@@ -739,7 +737,7 @@ fn plan(a: &EnhanceArgs) -> Result<Plan> {
     let max_count = info.iter().map(|i| i.count).max().unwrap_or(0);
     // Three frames in memory (positions, velocities, ids) and the fluid grid: 256 bytes a
     // particle.
-    crate::limits::check_memory(
+    spindrift_pipeline::limits::check_memory(
         256.0 * max_count as f64,
         &format!("{max_count} particles in a frame"),
     )?;

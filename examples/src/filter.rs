@@ -1,9 +1,9 @@
 //! `spindrift filter`: the guided filter of a 2-D `.npy` image, guidance = input.
 
 use crate::backend::BackendChoice;
-use crate::io::{read_npy, write_npy_f32, write_npy_f64, NpyArray};
 use anyhow::{bail, Result};
 use spindrift_core::{Dims, EMPTY};
+use spindrift_pipeline::io::{read_npy, write_npy_f32, write_npy_f64, NpyArray};
 use std::path::PathBuf;
 
 /// Arguments of `spindrift filter`.
@@ -44,11 +44,16 @@ pub fn main(a: FilterArgs) -> Result<()> {
         bail!("--eps must be a finite value ≥ 0, got {}", a.eps);
     }
     let dims = Dims::new(shape[1] as u32, shape[0] as u32);
-    // One rule with `analyze` (crate::limits::check_values): NaN and ±∞ are pixels
+    // One rule with `analyze` (spindrift_pipeline::limits::check_values): NaN and ±∞ are pixels
     // without data, left out of the means and written back as NaN.
     match arr {
         NpyArray::F32(img) => {
-            crate::limits::check_values(&a.input, img.iter().map(|&v| v as f64), shape[1], 1)?;
+            spindrift_pipeline::limits::check_values(
+                &a.input,
+                img.iter().map(|&v| v as f64),
+                shape[1],
+                1,
+            )?;
             let data: Vec<f32> = img
                 .iter()
                 .map(|&v| if v.is_finite() { v } else { EMPTY })
@@ -60,10 +65,10 @@ pub fn main(a: FilterArgs) -> Result<()> {
                     *o = f32::NAN;
                 }
             }
-            write_npy_f32(&a.output, &shape, out)
+            Ok(write_npy_f32(&a.output, &shape, out)?)
         }
         NpyArray::F64(img) => {
-            crate::limits::check_values(&a.input, img.iter().copied(), shape[1], 1)?;
+            spindrift_pipeline::limits::check_values(&a.input, img.iter().copied(), shape[1], 1)?;
             if a.backend == BackendChoice::Wgpu {
                 bail!("the wgpu backend filters float32 images only; convert the input or use --backend cpu");
             }
@@ -80,7 +85,7 @@ pub fn main(a: FilterArgs) -> Result<()> {
                     *o = f64::NAN;
                 }
             }
-            write_npy_f64(&a.output, &shape, out)
+            Ok(write_npy_f64(&a.output, &shape, out)?)
         }
     }
 }

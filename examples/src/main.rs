@@ -1,26 +1,25 @@
 //! `spindrift`: the command-line tool (docs/DESIGN.md §6). Every subcommand has `--help`; errors go
 //! to stderr as one line with a non-zero exit, and no output file is left half-written
 //! (outputs are written to a temporary name and renamed into place).
+//!
+//! The binary is the command line over the `spindrift-pipeline` library (scenes, the
+//! per-frame `Pipeline`, the `Enhancer`, particle and image I/O): argument parsing,
+//! progress and printing, output folders with their clean-up on signals, and the tools
+//! (`analyze`, `filter`, `bench`, `report`, `render`).
 
 use clap::{Parser, Subcommand};
 
+mod allocator;
 mod analyze;
 mod backend;
 mod bench;
 mod enhance;
-mod enhancer;
 mod filter;
-mod io;
-mod limits;
-mod memory;
-mod npy;
 mod outdir;
-mod ply;
-mod preview;
+mod presets;
 mod render;
 mod report;
 mod run;
-mod scene;
 mod tables;
 
 #[derive(Parser)]
@@ -49,7 +48,7 @@ enum Cmd {
     /// Reports (`spindrift report error-vs-time`).
     Report(report::ReportArgs),
     /// List the presets, or print one as TOML.
-    Presets(scene::PresetsArgs),
+    Presets(presets::PresetsArgs),
     /// Shaded frames, surface meshes, POV-Ray scenes and a movie of a run/enhance folder.
     Render(render::RenderArgs),
 }
@@ -72,7 +71,7 @@ fn one_line(text: &str) -> String {
 fn main() {
     // Before any other thread: large buffers go back to the system when freed, and an
     // interrupted command removes its partial outputs.
-    memory::return_large_buffers();
+    allocator::return_large_buffers();
     outdir::install_signal_cleanup();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
@@ -99,7 +98,7 @@ fn main() {
         Cmd::Run(a) => run::main(a),
         Cmd::Enhance(a) => enhance::main(a),
         Cmd::Bench(a) => bench::main(a),
-        Cmd::Presets(a) => scene::presets_main(a),
+        Cmd::Presets(a) => presets::presets_main(a),
         Cmd::Render(a) => render::main(a),
         Cmd::Report(a) => match a.what {
             report::ReportWhat::ErrorVsTime(a) => report::main(a),

@@ -15,6 +15,7 @@
 //!   is incomplete.
 
 use anyhow::{anyhow, bail, Context, Result};
+use spindrift_pipeline::io::WriteTracker;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -48,11 +49,38 @@ impl OutputArgs {
     /// Sets the memory budget of `--max-memory` for the rest of the process.
     pub fn apply_memory_budget(&self) -> Result<()> {
         if let Some(s) = &self.max_memory {
-            crate::limits::set_memory_budget(crate::limits::parse_bytes(s)?);
+            spindrift_pipeline::limits::set_memory_budget(parse_bytes(s)?);
         }
         Ok(())
     }
 }
+
+/// Parses a byte count: `512M`, `4G`, `1.5GiB`, `2000000` (K, M, G, T are powers of 1024).
+pub fn parse_bytes(s: &str) -> Result<u64> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let x: f64 = num
+        .parse()
+        .map_err(|_| anyhow!("--max-memory {s}: expected a size such as 512M or 4G"))?;
+    let mul = match unit.trim().to_ascii_uppercase().trim_end_matches("IB") {
+        "" | "B" => 1.0,
+        "K" | "KB" => 1024.0,
+        "M" | "MB" => MIB,
+        "G" | "GB" => MIB * 1024.0,
+        "T" | "TB" => MIB * MIB,
+        _ => bail!("--max-memory {s}: unknown unit (use K, M, G or T)"),
+    };
+    let b = x * mul;
+    if !(1.0..1.8e19).contains(&b) {
+        bail!("--max-memory {s}: must be at least one byte");
+    }
+    Ok(b as u64)
+}
+
+const MIB: f64 = 1024.0 * 1024.0;
 
 /// The marker file of a folder being written.
 pub const INCOMPLETE: &str = ".spindrift-incomplete";
@@ -131,24 +159,55 @@ fn stopped() -> anyhow::Error {
     anyhow!("interrupted")
 }
 
-/// Creates a temporary file of an unpredictable name in `dir` (O_EXCL, never through a
-/// symlink), recorded for the interrupt clean-up while the guard lives. Creation and
-/// recording hold one lock, so the clean-up misses no temporary.
-pub fn temp_file_in(dir: &Path, prefix: &str) -> Result<(tempfile::NamedTempFile, TempGuard)> {
-    let mut s = state();
-    if s.stopped {
-        return Err(stopped());
+/// The library's atomic writes ([`spindrift_pipeline::io::write_atomic`]) recorded here:
+/// their temporaries for the interrupt clean-up, the files they publish as written into
+/// the active output folder. Creation and recording hold one lock, so the clean-up misses
+/// no temporary.
+struct Tracker;
+
+impl WriteTracker for Tracker {
+    fn create_temp(
+        &self,
+        create: &mut dyn FnMut() -> Result<PathBuf, spindrift_pipeline::Error>,
+    ) -> Result<(), spindrift_pipeline::Error> {
+        let mut s = state();
+        if s.stopped {
+            return Err(spindrift_pipeline::Error::Interrupted);
+        }
+        let p = create()?;
+        s.temps.push(p);
+        Ok(())
     }
-    let t = tempfile::Builder::new()
-        .prefix(prefix)
-        .tempfile_in(dir)
-        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
-    s.temps.push(t.path().to_path_buf());
-    let g = TempGuard(t.path().to_path_buf());
-    Ok((t, g))
+
+    fn temp_done(&self, path: &Path) {
+        state().temps.retain(|t| t != path);
+    }
+
+    fn publish(
+        &self,
+        to: &Path,
+        move_into_place: &mut dyn FnMut() -> Result<(), spindrift_pipeline::Error>,
+    ) -> Result<(), spindrift_pipeline::Error> {
+        let mut s = state();
+        if s.stopped {
+            return Err(spindrift_pipeline::Error::Interrupted);
+        }
+        move_into_place()?;
+        record(&mut s, to);
+        Ok(())
+    }
 }
 
-/// [`temp_file_in`] for a staging folder.
+fn record(s: &mut State, to: &Path) {
+    if let Some(a) = s.active.as_mut() {
+        if to.parent() == Some(a.dir.as_path()) && !a.files.iter().any(|f| f == to) {
+            a.files.push(to.to_path_buf());
+        }
+    }
+}
+
+/// Creates a staging folder of an unpredictable name in `dir`, recorded for the interrupt
+/// clean-up while the guard lives.
 pub fn temp_dir_in(dir: &Path, prefix: &str) -> Result<(tempfile::TempDir, TempGuard)> {
     let mut s = state();
     if s.stopped {
@@ -172,11 +231,7 @@ pub fn publish(move_into_place: impl FnOnce() -> Result<()>, to: &Path) -> Resul
         return Err(stopped());
     }
     move_into_place()?;
-    if let Some(a) = s.active.as_mut() {
-        if to.parent() == Some(a.dir.as_path()) && !a.files.iter().any(|f| f == to) {
-            a.files.push(to.to_path_buf());
-        }
-    }
+    record(&mut s, to);
     Ok(())
 }
 
@@ -310,8 +365,10 @@ impl Drop for OutputDir {
 /// On SIGINT, SIGTERM and SIGHUP: removes what the active command wrote (module docs)
 /// and exits with 128 + the signal. The signals are blocked in every thread and taken by
 /// one waiting thread, so the clean-up runs as ordinary code, never in a signal handler.
-/// Call before any other thread starts.
+/// Also installs the tracker of the library's atomic writes. Call before any other thread
+/// starts.
 pub fn install_signal_cleanup() {
+    spindrift_pipeline::io::set_write_tracker(&Tracker);
     #[cfg(unix)]
     // SAFETY: plain libc calls on a local signal set; the waiting thread only calls
     // sigwait, ordinary Rust code and _exit.
@@ -344,6 +401,17 @@ pub fn install_signal_cleanup() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_bytes("512M").unwrap(), 512 << 20);
+        assert_eq!(parse_bytes("4G").unwrap(), 4 << 30);
+        assert_eq!(parse_bytes("1.5GiB").unwrap(), 3 << 29);
+        assert_eq!(parse_bytes("2000").unwrap(), 2000);
+        for bad in ["", "x", "4Q", "0", "-1G", "1e400"] {
+            assert!(parse_bytes(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn output_names() {

@@ -3,10 +3,10 @@
 //! the work is `spindrift_render` (a library an engine can call without files).
 
 use crate::backend::BackendChoice;
-use crate::scene::{self, Scene};
 use anyhow::{anyhow, bail, Result};
 use glam::Vec3;
 use spindrift_cpu::flip::Solid as FlipSolid;
+use spindrift_pipeline::scene::{self, Scene};
 use spindrift_render::config::movie_format;
 use spindrift_render::mesh::MeshParams;
 use spindrift_render::sequence::{render_folder, FluidInput, FolderOptions, Outputs};

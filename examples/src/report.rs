@@ -28,9 +28,6 @@
 //! issue 13's work.)
 
 use crate::bench::median;
-use crate::io::write_atomic;
-use crate::run::Pipeline;
-use crate::scene::{self, Scene};
 use anyhow::{anyhow, bail, Context, Result};
 use spindrift_core::analysis::Analyzer;
 use spindrift_core::capture::CaptureParams;
@@ -40,6 +37,9 @@ use spindrift_core::level::LevelScales;
 use spindrift_core::params::{AnalysisParams, SceneScales, SolverKind, ThetaStep, YStep};
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_cpu::capture::{capture_frame, CaptureScratch};
+use spindrift_pipeline::io::write_atomic;
+use spindrift_pipeline::scene::{self, Scene};
+use spindrift_pipeline::Pipeline;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

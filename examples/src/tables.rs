@@ -10,12 +10,12 @@
 
 use crate::backend::BackendChoice;
 use crate::bench::{median, synthetic_frame};
-use crate::run::{FrameStats, Pipeline};
-use crate::scene::{self, Scene, PRESETS};
 use anyhow::{bail, Context, Result};
 use spindrift_core::analysis::Analyzer;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
+use spindrift_pipeline::scene::{self, Scene, PRESETS};
+use spindrift_pipeline::{FrameStats, Pipeline};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -262,7 +262,7 @@ fn measure_on(scene: Scene, backend: BackendChoice, a: &TableArgs, look: bool) -
                 // peeling, the diffuse stage (FLIP stays on the CPU).
                 measure(scene, spindrift_wgpu::WgpuBackend::new()?, a, look, |p| {
                     p.use_gpu_capture();
-                    p.use_gpu_diffuse()
+                    Ok(p.use_gpu_diffuse()?)
                 })
             }
             #[cfg(not(feature = "wgpu"))]
@@ -357,7 +357,7 @@ fn emit(title: &str, rows: &[TableRow], csv: Option<&Path>) -> Result<()> {
             text.push_str(&r.join(","));
             text.push('\n');
         }
-        crate::io::write_atomic(path, |f| {
+        spindrift_pipeline::io::write_atomic(path, |f| {
             use std::io::Write;
             Ok(f.write_all(text.as_bytes())?)
         })
@@ -385,7 +385,7 @@ pub fn table1(backend: BackendChoice, a: &TableArgs) -> Result<()> {
     let scenes = names
         .iter()
         .map(|n| scene::load(n, &a.sets))
-        .collect::<Result<Vec<_>>>()?;
+        .collect::<Result<Vec<_>, _>>()?;
     let mut rows = Vec::new();
     for s in scenes {
         rows.push(measure_on(s, backend, a, true)?);
@@ -532,7 +532,7 @@ pub fn growth(a: &GrowthArgs) -> Result<()> {
         csv.push_str(&format!("radius,{r},{ms}\n"));
     }
     if let Some(p) = &a.csv {
-        crate::io::write_atomic(p, |f| {
+        spindrift_pipeline::io::write_atomic(p, |f| {
             use std::io::Write;
             Ok(f.write_all(csv.as_bytes())?)
         })?;

@@ -16,7 +16,7 @@
 //!   maps already and room for the threads' allocator arenas.
 
 use crate::scene::Scene;
-use anyhow::{anyhow, bail, Result};
+use crate::Error;
 use spindrift_core::AnalysisParams;
 use std::sync::OnceLock;
 
@@ -47,7 +47,7 @@ pub fn check_values(
     values: impl Iterator<Item = f64>,
     width: usize,
     per_pixel: usize,
-) -> Result<()> {
+) -> Result<(), Error> {
     for (i, v) in values.enumerate() {
         if v.is_finite() && v.abs() >= MAX_VALUE {
             let px = i / per_pixel.max(1);
@@ -58,10 +58,12 @@ pub fn check_values(
             } else {
                 format!("{v:e}")
             };
-            bail!(
-                "{}: value {shown} at row {r}, column {c}: a finite value must be below {MAX_VALUE:e} in magnitude (NaN or ±inf mark a pixel without fluid)",
-                file.display()
-            );
+            return Err(Error::Value {
+                path: file.to_path_buf(),
+                value: shown,
+                row: r,
+                column: c,
+            });
         }
     }
     Ok(())
@@ -80,16 +82,16 @@ pub fn iteration_cap(key: &str) -> Option<u32> {
 /// The error of a value the analysis parameters refused: `shown` is how the caller names
 /// the key (`--set max_outer`, `analysis.max_outer`), `key` the parameter, `value` as given.
 /// An iteration count beyond its cap says the cap.
-pub fn bad_value(shown: &str, key: &str, value: &str) -> anyhow::Error {
+pub fn bad_value(shown: &str, key: &str, value: &str) -> Error {
     if let (Some(max), Ok(n)) = (iteration_cap(key), value.trim().parse::<u64>()) {
-        return anyhow::anyhow!("{shown} = {n}: must be from 1 to {max}");
+        return Error::key_value(shown, n, format!("must be from 1 to {max}"));
     }
-    anyhow::anyhow!("{shown}: invalid value `{value}`")
+    Error::key(shown, format!("invalid value `{value}`"))
 }
 
 /// Refuses solver iteration counts beyond the limits; `prefix` is how the caller names
 /// the keys (`--set `, `analysis.`).
-pub fn check_solver(p: &AnalysisParams, prefix: &str) -> Result<()> {
+pub fn check_solver(p: &AnalysisParams, prefix: &str) -> Result<(), Error> {
     let s = &p.solver;
     for (key, v, max) in [
         ("max_outer", s.max_outer, MAX_OUTER),
@@ -97,46 +99,64 @@ pub fn check_solver(p: &AnalysisParams, prefix: &str) -> Result<()> {
         ("max_y_iters", s.max_y_iters, MAX_INNER_ITERS),
     ] {
         if !(1..=max).contains(&v) {
-            bail!("{prefix}{key} = {v}: must be from 1 to {max}");
+            return Err(Error::key_value(
+                format!("{prefix}{key}"),
+                v,
+                format!("must be from 1 to {max}"),
+            ));
         }
     }
     Ok(())
 }
 
 /// A frame rate for which 1/fps is a normal positive float32.
-pub fn check_fps(key: &str, fps: f64) -> Result<()> {
+pub fn check_fps(key: &str, fps: f64) -> Result<(), Error> {
     if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
-        let sep = if key.starts_with("--") { " " } else { " = " };
         // Whole numbers as written (`--fps 0`), others in exponent form (`1e-30`).
         let v = if fps == fps.trunc() && fps.abs() < 1e16 {
             format!("{fps}")
         } else {
             format!("{fps:e}")
         };
-        bail!("{key}{sep}{v}: must be positive and at most {MAX_FPS:e}");
+        let reason = format!("must be positive and at most {MAX_FPS:e}");
+        return Err(if key.starts_with("--") {
+            Error::Arg {
+                arg: key.to_string(),
+                value: v,
+                reason,
+            }
+        } else {
+            Error::key_value(key, v, reason)
+        });
     }
     Ok(())
 }
 
 /// A scene name usable as the folder `out/NAME`: no path separator, not `.`/`..`.
-pub fn check_name(name: &str) -> Result<()> {
+pub fn check_name(name: &str) -> Result<(), Error> {
     let bad = name.is_empty()
         || name == "."
         || name == ".."
         || name.contains(['/', '\\', '\0'])
         || std::path::Path::new(name).is_absolute();
     if bad {
-        bail!(
-            "name = {name:?}: must be a plain folder name (the default output is out/NAME), without '/', '\\' or a bare '..'"
-        );
+        return Err(Error::key_value(
+            "name",
+            format!("{name:?}"),
+            "must be a plain folder name (the default output is out/NAME), without '/', '\\' or a bare '..'",
+        ));
     }
     Ok(())
 }
 
 /// `diffuse.n_seed` within 1..=[`MAX_N_SEED`].
-pub fn check_n_seed(n_seed: u32) -> Result<()> {
+pub fn check_n_seed(n_seed: u32) -> Result<(), Error> {
     if !(1..=MAX_N_SEED).contains(&n_seed) {
-        bail!("diffuse.n_seed = {n_seed}: must be from 1 to {MAX_N_SEED}");
+        return Err(Error::key_value(
+            "diffuse.n_seed",
+            n_seed,
+            format!("must be from 1 to {MAX_N_SEED}"),
+        ));
     }
     Ok(())
 }
@@ -144,12 +164,13 @@ pub fn check_n_seed(n_seed: u32) -> Result<()> {
 /// The diffuse substeps of a frame of `frame_dt` seconds with the step bound `max_dt`
 /// ([`spindrift_cpu::diffuse::DiffuseSystem::max_invariant_dt`]), refused beyond
 /// [`MAX_SUBSTEPS`]; `why` describes the bound's inputs.
-pub fn check_diffuse_substeps(frame_dt: f64, max_dt: f64, why: &str) -> Result<()> {
+pub fn check_diffuse_substeps(frame_dt: f64, max_dt: f64, why: &str) -> Result<(), Error> {
     let n = (frame_dt / max_dt).ceil();
     if n.is_nan() || n > MAX_SUBSTEPS as f64 {
-        bail!(
-            "diffuse: a frame needs {n:.3e} substeps (1/fps = {frame_dt:.4e} s over n_seed·τ/(rate·max emission) = {max_dt:.3e} s; {why}), more than {MAX_SUBSTEPS}: lower diffuse.rate or diffuse.emission, raise diffuse.n_seed or the fps"
-        );
+        return Err(Error::Limit {
+            what: "diffuse".into(),
+            reason: format!("a frame needs {n:.3e} substeps (1/fps = {frame_dt:.4e} s over n_seed·τ/(rate·max emission) = {max_dt:.3e} s; {why}), more than {MAX_SUBSTEPS}: lower diffuse.rate or diffuse.emission, raise diffuse.n_seed or the fps"),
+        });
     }
     Ok(())
 }
@@ -273,7 +294,7 @@ const MIB: f64 = 1024.0 * 1024.0;
 
 /// Every up-front check of a loaded scene: its name, the frame rate, the diffuse slots,
 /// the solver iterations, the FLIP substeps per frame and the memory.
-pub fn check_scene(s: &Scene) -> Result<()> {
+pub fn check_scene(s: &Scene) -> Result<(), Error> {
     check_name(&s.name)?;
     check_fps("time.fps", s.fps)?;
     if s.diffuse_enabled {
@@ -282,9 +303,10 @@ pub fn check_scene(s: &Scene) -> Result<()> {
     check_solver(&s.params, "analysis.")?;
     let (n, why) = flip_substeps(s);
     if n.is_nan() || n > MAX_SUBSTEPS as f64 {
-        bail!(
-            "time: a frame needs about {n:.3e} FLIP substeps ({why}), more than {MAX_SUBSTEPS}: raise time.max_dt, time.cfl or time.fps, or lower the speeds"
-        );
+        return Err(Error::Limit {
+            what: "time".into(),
+            reason: format!("a frame needs about {n:.3e} FLIP substeps ({why}), more than {MAX_SUBSTEPS}: raise time.max_dt, time.cfl or time.fps, or lower the speeds"),
+        });
     }
     let c = s.flip.grid.cells();
     check_memory(
@@ -296,10 +318,10 @@ pub fn check_scene(s: &Scene) -> Result<()> {
     )
 }
 
-/// The checks of an [`crate::enhancer::EnhancerConfig`] (what `run` and `enhance` share):
+/// The checks of an [`crate::EnhancerConfig`] (what `run` and `enhance` share):
 /// the frame rate, the solver iterations, the diffuse slots and substeps, and the memory
 /// of the depth layers and the diffuse pool.
-pub fn check_enhancer(c: &crate::enhancer::EnhancerConfig) -> Result<()> {
+pub fn check_enhancer(c: &crate::EnhancerConfig) -> Result<(), Error> {
     check_fps("fps", c.fps)?;
     check_solver(&c.params, "analysis.")?;
     let pixels = c.capture.dims().len() as u64;
@@ -331,34 +353,10 @@ pub fn check_enhancer(c: &crate::enhancer::EnhancerConfig) -> Result<()> {
 
 static BUDGET: OnceLock<u64> = OnceLock::new();
 
-/// Sets the memory budget (`--max-memory`) for the rest of the process.
+/// Sets the memory budget (`--max-memory`) for the rest of the process (the first call
+/// wins).
 pub fn set_memory_budget(bytes: u64) {
     let _ = BUDGET.set(bytes);
-}
-
-/// Parses a byte count: `512M`, `4G`, `1.5GiB`, `2000000` (K, M, G, T are powers of 1024).
-pub fn parse_bytes(s: &str) -> Result<u64> {
-    let t = s.trim();
-    let split = t
-        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
-        .unwrap_or(t.len());
-    let (num, unit) = t.split_at(split);
-    let x: f64 = num
-        .parse()
-        .map_err(|_| anyhow!("--max-memory {s}: expected a size such as 512M or 4G"))?;
-    let mul = match unit.trim().to_ascii_uppercase().trim_end_matches("IB") {
-        "" | "B" => 1.0,
-        "K" | "KB" => 1024.0,
-        "M" | "MB" => MIB,
-        "G" | "GB" => MIB * 1024.0,
-        "T" | "TB" => MIB * MIB,
-        _ => bail!("--max-memory {s}: unknown unit (use K, M, G or T)"),
-    };
-    let b = x * mul;
-    if !(1.0..1.8e19).contains(&b) {
-        bail!("--max-memory {s}: must be at least one byte");
-    }
-    Ok(b as u64)
 }
 
 /// The budget and where it comes from: `--max-memory`, else the machine's free memory
@@ -371,16 +369,17 @@ pub fn memory_budget() -> Option<(u64, &'static str)> {
 }
 
 /// Refuses `need` bytes beyond the budget; `what` names the input that sets the size.
-pub fn check_memory(need: f64, what: &str) -> Result<()> {
+pub fn check_memory(need: f64, what: &str) -> Result<(), Error> {
     let Some((have, from)) = memory_budget() else {
         return Ok(());
     };
     if need > have as f64 {
-        bail!(
-            "{what}: needs about {} of memory, more than the {} available ({from}); use a coarser grid or image, or set --max-memory",
-            human(need),
-            human(have as f64)
-        );
+        return Err(Error::Memory {
+            what: what.to_string(),
+            need,
+            have,
+            from,
+        });
     }
     Ok(())
 }
@@ -400,17 +399,6 @@ pub fn human(b: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn sizes_parse() {
-        assert_eq!(parse_bytes("512M").unwrap(), 512 << 20);
-        assert_eq!(parse_bytes("4G").unwrap(), 4 << 30);
-        assert_eq!(parse_bytes("1.5GiB").unwrap(), 3 << 29);
-        assert_eq!(parse_bytes("2000").unwrap(), 2000);
-        for bad in ["", "x", "4Q", "0", "-1G", "1e400"] {
-            assert!(parse_bytes(bad).is_err(), "{bad}");
-        }
-    }
 
     #[test]
     fn presets_pass_every_check_with_room_to_spare() {
