@@ -22,6 +22,15 @@ fn fluid(min: [f32; 3], max: [f32; 3]) -> FluidBox {
     }
 }
 
+/// The default steps (CFL 1, at most 1/120 s) and the presets' (CFL 5, at most a frame).
+const STEPS: [(f32, f32); 2] = [(1.0, 1.0 / 120.0), (5.0, 1.0 / 60.0)];
+
+fn config(g: MacGrid, (cfl, max_dt): (f32, f32)) -> FlipConfig {
+    let mut c = FlipConfig::new(g);
+    (c.cfl, c.max_dt) = (cfl, max_dt);
+    c
+}
+
 /// `particles = seeded + emitted − left − lost` after every frame; returns the counters.
 /// Also: the ids stay unique and below the number of particles ever created, and each id
 /// follows one particle (its move over a frame is within what the flow's speed allows).
@@ -72,6 +81,12 @@ fn run_and_check(s: &mut FlipSolver, frames: u32, closed: bool) {
 
 #[test]
 fn flip_closed_dam_break_with_obstacles_keeps_every_particle() {
+    for step in STEPS {
+        closed_dam_break_with_obstacles_keeps_every_particle(step);
+    }
+}
+
+fn closed_dam_break_with_obstacles_keeps_every_particle(step: (f32, f32)) {
     let g = grid([24, 16, 12], 1.5 / 24.0);
     let terrain = HeightField {
         nx: 3,
@@ -79,7 +94,7 @@ fn flip_closed_dam_break_with_obstacles_keeps_every_particle() {
         heights: vec![0.0, 0.0, 0.15, 0.0, 0.0, 0.15],
     };
     let mut s = FlipSolver::new(
-        FlipConfig::new(g),
+        config(g, step),
         vec![
             Solid::Box {
                 min: [0.7, 0.0, 0.2],
@@ -100,6 +115,12 @@ fn flip_closed_dam_break_with_obstacles_keeps_every_particle() {
 
 #[test]
 fn flip_closed_moving_sphere_keeps_every_particle() {
+    for step in STEPS {
+        closed_moving_sphere_keeps_every_particle(step);
+    }
+}
+
+fn closed_moving_sphere_keeps_every_particle(step: (f32, f32)) {
     let g = grid([24, 16, 12], 1.5 / 24.0);
     let sphere = SphereMotion {
         centre: [0.75, 0.2, 0.375],
@@ -108,7 +129,7 @@ fn flip_closed_moving_sphere_keeps_every_particle() {
         period: 1.0,
         phase: 0.0,
     };
-    let mut s = FlipSolver::new(FlipConfig::new(g), vec![Solid::Sphere(sphere)], vec![]).unwrap();
+    let mut s = FlipSolver::new(config(g, step), vec![Solid::Sphere(sphere)], vec![]).unwrap();
     s.seed(&[fluid([0.0; 3], [1.5, 0.2, 0.75])]).unwrap();
     run_and_check(&mut s, 60, true);
     assert!(s.counters().solid_pushouts > 0);
@@ -118,6 +139,12 @@ fn flip_closed_moving_sphere_keeps_every_particle() {
 
 #[test]
 fn flip_emitter_into_a_closed_tank_adds_and_keeps_particles() {
+    for step in STEPS {
+        emitter_into_a_closed_tank_adds_and_keeps_particles(step);
+    }
+}
+
+fn emitter_into_a_closed_tank_adds_and_keeps_particles(step: (f32, f32)) {
     let g = grid([16, 16, 8], 1.0 / 16.0);
     let e = Emitter {
         min: [0.0, 0.5, 0.2],
@@ -134,7 +161,7 @@ fn flip_emitter_into_a_closed_tank_adds_and_keeps_particles() {
         start: 0.1,
         end: 0.5,
     };
-    let mut s = FlipSolver::new(FlipConfig::new(g), vec![], vec![e, e2]).unwrap();
+    let mut s = FlipSolver::new(config(g, step), vec![], vec![e, e2]).unwrap();
     s.seed(&[fluid([0.0; 3], [1.0, 0.2, 0.5])]).unwrap();
     let n0 = s.particle_count();
     run_and_check(&mut s, 40, true);

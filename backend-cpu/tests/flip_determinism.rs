@@ -100,3 +100,21 @@ fn flip_seeded_runs_are_bit_identical_across_thread_counts() {
     let (b, _, _) = run(8, Preconditioner::Mic0);
     assert_ne!(bits(&a), bits(&b));
 }
+
+/// The blend of a step depends on its length only through `a^(dt/blend_step)`: two half
+/// steps damp the PIC share as much as one whole step, and `blend_step = 0` is `a` per step.
+#[test]
+fn the_step_blend_composes_over_substeps() {
+    use spindrift_cpu::flip::{step_blend, BLEND_STEP};
+    let a = 0.95f32;
+    assert_eq!(step_blend(a, BLEND_STEP, BLEND_STEP), a);
+    for dt in [1.0 / 600.0, 1.0 / 120.0, 1.0 / 60.0, 0.1] {
+        let whole = step_blend(a, BLEND_STEP, dt);
+        let halves = step_blend(a, BLEND_STEP, 0.5 * dt).powi(2);
+        assert!((whole - halves).abs() < 1e-5, "{dt}: {whole} vs {halves}");
+        assert!((0.0..=1.0).contains(&whole));
+        assert_eq!(step_blend(a, 0.0, dt), a);
+    }
+    assert_eq!(step_blend(1.0, BLEND_STEP, 1.0), 1.0);
+    assert_eq!(step_blend(0.0, BLEND_STEP, 0.01), 0.0);
+}

@@ -8,8 +8,24 @@ fn mean_height(s: &FlipSolver) -> f64 {
     p.iter().map(|x| x[1] as f64).sum::<f64>() / p.len() as f64
 }
 
+/// The default steps (CFL 1, at most 1/120 s) and the presets' (CFL 5, at most a frame).
+const STEPS: [(f32, f32); 2] = [(1.0, 1.0 / 120.0), (5.0, 1.0 / 60.0)];
+
 #[test]
 fn flip_half_full_tank_stays_at_rest() {
+    for (cfl, max_dt) in STEPS {
+        half_full_tank(cfl, max_dt);
+    }
+}
+
+#[test]
+fn flip_tank_with_a_submerged_obstacle_stays_at_rest() {
+    for (cfl, max_dt) in STEPS {
+        tank_with_obstacles(cfl, max_dt);
+    }
+}
+
+fn half_full_tank(cfl: f32, max_dt: f32) {
     let grid = MacGrid {
         nx: 16,
         ny: 16,
@@ -19,6 +35,7 @@ fn flip_half_full_tank_stays_at_rest() {
     let h = 0.5f32;
     let mut cfg = FlipConfig::new(grid);
     cfg.seed = 3;
+    (cfg.cfl, cfg.max_dt) = (cfl, max_dt);
     let mut s = FlipSolver::new(cfg, vec![], vec![]).unwrap();
     let n0 = s
         .seed(&[FluidBox {
@@ -46,7 +63,7 @@ fn flip_half_full_tank_stays_at_rest() {
     }
     let drift = (mean_height(&s) - y0).abs();
     println!(
-        "t = {:.2} s: max |v| = {worst:.3e} (limit {limit:.3e}), mean height drift = {drift:.3e} (limit {:.3e}), max PCG iterations {iters}",
+        "CFL {cfl}: t = {:.2} s: max |v| = {worst:.3e} (limit {limit:.3e}), mean height drift = {drift:.3e} (limit {:.3e}), max PCG iterations {iters}",
         s.time(),
         0.1 * grid.dx
     );
@@ -54,8 +71,7 @@ fn flip_half_full_tank_stays_at_rest() {
     assert!(drift < 0.1 * grid.dx as f64, "mean height drift {drift}");
 }
 
-#[test]
-fn flip_tank_with_a_submerged_obstacle_stays_at_rest() {
+fn tank_with_obstacles(cfl: f32, max_dt: f32) {
     // The surface at 0.47 m is not on a cell face, and a static sphere and a box on the
     // floor cut faces partly (variational face fractions).
     let grid = MacGrid {
@@ -78,7 +94,9 @@ fn flip_tank_with_a_submerged_obstacle_stays_at_rest() {
             max: [0.9, 0.11, 0.3],
         },
     ];
-    let mut s = FlipSolver::new(FlipConfig::new(grid), solids, vec![]).unwrap();
+    let mut cfg = FlipConfig::new(grid);
+    (cfg.cfl, cfg.max_dt) = (cfl, max_dt);
+    let mut s = FlipSolver::new(cfg, solids, vec![]).unwrap();
     let n0 = s
         .seed(&[FluidBox {
             min: [0.0; 3],
@@ -96,6 +114,6 @@ fn flip_tank_with_a_submerged_obstacle_stays_at_rest() {
         assert_eq!(s.particle_count(), n0, "frame {frame}");
     }
     let drift = (mean_height(&s) - y0).abs();
-    println!("with obstacles: max |v| = {worst:.3e} (limit {limit:.3e}), mean height drift = {drift:.3e}");
+    println!("CFL {cfl}, with obstacles: max |v| = {worst:.3e} (limit {limit:.3e}), mean height drift = {drift:.3e}");
     assert!(drift < 0.1 * grid.dx as f64, "mean height drift {drift}");
 }

@@ -34,8 +34,43 @@ fn experiment() -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The substeps: CFL number and largest step (s).
+#[derive(Clone, Copy)]
+struct Step {
+    cfl: f32,
+    max_dt: f32,
+    /// Frames of 1/60 s (else 64 per unit of T, ≈ 1/740 s, which cap the step).
+    frames_60: bool,
+}
+
+/// The reference steps: CFL 1, at most 1/240 s.
+const FINE: Step = Step {
+    cfl: 1.0,
+    max_dt: 1.0 / 240.0,
+    frames_60: false,
+};
+
+/// The presets' steps: CFL 5, at most a 60 fps frame, 60 fps frames.
+const PRESET: Step = Step {
+    cfl: 5.0,
+    max_dt: 1.0 / 60.0,
+    frames_60: true,
+};
+
+/// The dam-break preset's steps before CFL 5: CFL 1, at most 0.004 s, 60 fps frames.
+const SMALL_STEPS: Step = Step {
+    cfl: 1.0,
+    max_dt: 0.004,
+    frames_60: true,
+};
+
 /// Runs the column of width `a` metres with `cells` cells across it; returns (T, Z).
 fn simulate(a: f32, cells: u32, t_end: f64) -> Vec<(f64, f64)> {
+    simulate_with(a, cells, t_end, FINE)
+}
+
+/// [`simulate`] with substeps `step`.
+fn simulate_with(a: f32, cells: u32, t_end: f64, step: Step) -> Vec<(f64, f64)> {
     let dx = a / cells as f32;
     let grid = MacGrid {
         nx: 5 * cells,
@@ -44,7 +79,8 @@ fn simulate(a: f32, cells: u32, t_end: f64) -> Vec<(f64, f64)> {
         dx,
     };
     let mut cfg = FlipConfig::new(grid);
-    cfg.max_dt = 1.0 / 240.0;
+    cfg.max_dt = step.max_dt;
+    cfg.cfl = step.cfl;
     let mut s = FlipSolver::new(cfg, vec![], vec![]).unwrap();
     s.seed(&[FluidBox {
         min: [0.0; 3],
@@ -65,12 +101,22 @@ fn simulate(a: f32, cells: u32, t_end: f64) -> Vec<(f64, f64)> {
             / a as f64
     };
     let mut out = vec![(0.0, front(&s))];
-    // 64 samples per unit of T.
-    let frame = (1.0 / (64.0 * tscale)) as f32;
+    let mut substeps = 0u32;
+    // 64 samples per unit of T, or 60 fps frames (≈ 0.19 in T) as the presets run.
+    let frame = if step.frames_60 {
+        1.0 / 60.0
+    } else {
+        (1.0 / (64.0 * tscale)) as f32
+    };
     while s.time() * tscale < t_end {
-        s.advance_frame(frame).unwrap();
+        substeps += s.advance_frame(frame).unwrap().substeps;
         out.push((s.time() * tscale, front(&s)));
     }
+    println!(
+        "{cells} cells across a, CFL {}: {substeps} substeps, {:.2} per 1/60 s",
+        step.cfl,
+        substeps as f64 / (s.time() * 60.0)
+    );
     out
 }
 
@@ -91,11 +137,8 @@ fn slope(points: &[(f64, f64)]) -> f64 {
     num / den
 }
 
-#[test]
-fn flip_dam_break_front_matches_martin_moyce() {
-    let exp = experiment();
-    assert_eq!(exp.len(), 14);
-    let sim = simulate(0.146, 16, 3.3);
+/// The band and front-speed checks of the module docs on `sim`; returns the worst |ΔZ|.
+fn check_against_experiment(exp: &[(f64, f64)], sim: &[(f64, f64)]) -> f64 {
     // The front only advances.
     for w in sim.windows(2) {
         assert!(
@@ -106,8 +149,8 @@ fn flip_dam_break_front_matches_martin_moyce() {
     }
     println!("   T    Z_exp  Z_sim   diff");
     let mut worst: f64 = 0.0;
-    for &(t, z) in &exp {
-        let zs = at(&sim, t);
+    for &(t, z) in exp {
+        let zs = at(sim, t);
         println!("{t:5.2}  {z:5.2}  {zs:5.2}  {:+.2}", zs - z);
         assert!(
             (-0.15..=0.45).contains(&(zs - z)),
@@ -121,9 +164,36 @@ fn flip_dam_break_front_matches_martin_moyce() {
             .filter(|p| (1.4..=3.2).contains(&p.0))
             .collect::<Vec<_>>()
     };
-    let (se, ss) = (slope(&late(&exp)), slope(&late(&sim)));
+    let (se, ss) = (slope(&late(exp)), slope(&late(sim)));
     println!("front speed dZ/dT over T in [1.4, 3.2]: experiment {se:.3}, simulation {ss:.3}; largest |ΔZ| {worst:.2}");
     assert!((ss / se - 1.0).abs() < 0.10, "front speed {ss} vs {se}");
+    worst
+}
+
+/// The presets' large steps (CFL 5, a 60 fps frame at most: 1.6 substeps per frame here;
+/// particles advected through the mean velocity in sub-steps of at most a cell) meet the
+/// same bounds, and stay within 0.08 of the steps the dam-break preset took before (CFL 1,
+/// at most 0.004 s: 5.7 substeps per frame).
+#[test]
+fn flip_dam_break_front_at_cfl_5_matches_martin_moyce_and_the_fine_steps() {
+    let exp = experiment();
+    let coarse = simulate_with(0.146, 16, 3.3, PRESET);
+    check_against_experiment(&exp, &coarse);
+    let fine = simulate_with(0.146, 16, 3.3, SMALL_STEPS);
+    let mut worst: f64 = 0.0;
+    for &(t, _) in &exp {
+        worst = worst.max((at(&coarse, t) - at(&fine, t)).abs());
+    }
+    println!("CFL 5 vs CFL 1 (at most 0.004 s): largest |ΔZ| {worst:.3}");
+    assert!(worst < 0.08, "CFL 5 runs {worst} from CFL 1");
+}
+
+#[test]
+fn flip_dam_break_front_matches_martin_moyce() {
+    let exp = experiment();
+    assert_eq!(exp.len(), 14);
+    let sim = simulate(0.146, 16, 3.3);
+    check_against_experiment(&exp, &sim);
     // Froude scaling: a column 0.4× the size follows the same dimensionless curve.
     let small = simulate(0.0584, 16, 3.2);
     for &(t, _) in &exp {

@@ -77,12 +77,17 @@ fn a_stream_leaves_the_brink_of_a_step() {
 
 #[test]
 fn without_separating_walls_the_stream_clings_to_the_face() {
-    // The failure the rule removes: suction at the face stops the stream one cell out.
+    // The failure the rule removes: suction at the face slows the stream past the brink.
     let (before, past, released) = stream(false);
-    println!("not separating: vx {before:.2} before the brink, {past:.2} past it");
+    let (b1, p1, _) = stream(true);
+    println!(
+        "not separating: vx {before:.2} before the brink, {past:.2} past it ({:.2} of it; separating: {:.2})",
+        past / before,
+        p1 / b1
+    );
     assert_eq!(released, 0);
     assert!(
-        past < 0.5 * before,
+        past < 0.7 * before && past / before < p1 / b1 - 0.25,
         "vx {past} past the brink vs {before} before it"
     );
 }

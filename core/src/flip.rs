@@ -256,6 +256,25 @@ pub fn rk2_from(
     [p[0] + dt * k2[0], p[1] + dt * k2[1], p[2] + dt * k2[2]]
 }
 
+/// The most sub-steps [`advection_substeps`] splits one particle's path into.
+pub const MAX_ADVECTION_SUBSTEPS: u32 = 16;
+
+/// Sub-steps of one particle's advection over a step `dt` so that each moves it at most
+/// one cell through the (frozen) grid velocity: `⌈|k1|·dt/dx⌉`, `k1` its grid velocity at
+/// the start. 1 for a particle slower than a cell per step (then the path is one RK2
+/// step); with a CFL number above one the fast particles follow the flow's curvature and
+/// meet the walls and solids cell by cell. Capped at [`MAX_ADVECTION_SUBSTEPS`]; 1 for a
+/// non-finite input.
+#[inline]
+pub fn advection_substeps(k1: [f32; 3], dt: f32, dx: f32) -> u32 {
+    let cells = libm::sqrtf(k1[0] * k1[0] + k1[1] * k1[1] + k1[2] * k1[2]) * dt / dx;
+    if cells > 1.0 {
+        (libm::ceilf(cells.min(MAX_ADVECTION_SUBSTEPS as f32)) as u32).max(1)
+    } else {
+        1
+    }
+}
+
 /// A speed bound for the CFL condition: the largest particle speed plus `√(5·dx·|g|)`, the
 /// speed gravity can add over a step of CFL number one (Bridson 2015 §3.3).
 #[inline]
@@ -520,6 +539,29 @@ pub fn face_open_fraction(phi: [f32; 4]) -> f32 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn advection_substeps_move_at_most_a_cell() {
+        let dx = 0.1;
+        assert_eq!(advection_substeps([0.0; 3], 0.01, dx), 1);
+        assert_eq!(advection_substeps([10.0, 0.0, 0.0], 0.01, dx), 1); // exactly one cell
+        assert_eq!(advection_substeps([10.5, 0.0, 0.0], 0.01, dx), 2);
+        assert_eq!(advection_substeps([0.0, -30.0, 40.0], 0.01, dx), 5);
+        assert_eq!(
+            advection_substeps([1e9, 0.0, 0.0], 0.01, dx),
+            MAX_ADVECTION_SUBSTEPS
+        );
+        assert_eq!(advection_substeps([f32::NAN, 0.0, 0.0], 0.01, dx), 1);
+        assert_eq!(
+            advection_substeps([f32::INFINITY, 0.0, 0.0], 0.01, dx),
+            MAX_ADVECTION_SUBSTEPS
+        );
+        for k in 1..200 {
+            let v = [0.37 * k as f32, 0.0, 0.0];
+            let n = advection_substeps(v, 0.01, dx);
+            assert!(v[0] * 0.01 / n as f32 <= dx * (1.0 + 1e-6), "{k}: {n}");
+        }
+    }
+
     use super::*;
 
     const G: MacGrid = MacGrid {

@@ -736,6 +736,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
         grid,
         gravity,
         blend: f.flip.blend as f32,
+        blend_step: spindrift_cpu::flip::BLEND_STEP,
         cfl: cfl as f32,
         max_dt: max_dt as f32,
         particles_per_axis: per_axis,
@@ -749,6 +750,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
             separating: f.flip.separating,
         },
         extrapolation_layers: f.flip.extrapolation_layers as u32,
+        mean_velocity_advection: true,
     };
     flip.validate().map_err(|e| anyhow!("{e}"))?;
     // Fluid.

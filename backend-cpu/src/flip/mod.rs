@@ -42,8 +42,8 @@ use pressure::{apply_pressure, PressureSolver, AIR, EMITTER, FLUID};
 use rayon::prelude::*;
 use solids::{face_corners, face_fractions, static_node_phi, SolidSet};
 use spindrift_core::flip::{
-    cfl_dt, cfl_speed, face_open_fraction, interpolate_velocity, jittered_position, rk2_from,
-    sphere_sdf, split_substep, MacGrid, PIC_FLIP_BLEND,
+    advection_substeps, cfl_dt, cfl_speed, face_open_fraction, interpolate_velocity,
+    jittered_position, rk2, rk2_from, sphere_sdf, split_substep, MacGrid, PIC_FLIP_BLEND,
 };
 use std::time::Instant;
 
@@ -101,6 +101,21 @@ pub struct FluidBox {
     pub velocity: [f32; 3],
 }
 
+/// The step the default blend a = 0.95 is given for (s): 1/360, the mean substep of the
+/// presets when they ran at CFL 1 (5.9 per 60 fps frame), so that their flows keep the
+/// damping they were tuned with at any CFL number.
+pub const BLEND_STEP: f32 = 1.0 / 360.0;
+
+/// The blend of one step of `dt`: `a^(dt/blend_step)` (`a` itself for `blend_step` 0).
+#[inline]
+pub fn step_blend(a: f32, blend_step: f32, dt: f32) -> f32 {
+    if blend_step > 0.0 {
+        a.powf(dt / blend_step)
+    } else {
+        a
+    }
+}
+
 /// An inflow nozzle: the cells whose centres lie in the box become a velocity source while
 /// the emitter is active. Faces inside the nozzle and its outflow faces (outward normal
 /// along `velocity`) carry the nozzle velocity, its other faces are closed; empty
@@ -127,8 +142,13 @@ pub struct FlipConfig {
     pub grid: MacGrid,
     /// Gravity (world units / s²).
     pub gravity: [f32; 3],
-    /// PIC/FLIP blend `a` of eq. 3.
+    /// PIC/FLIP blend `a` of eq. 3 (FLIP share), for a step of `blend_step` seconds.
     pub blend: f32,
+    /// The step `blend` is given for: a step of `dt` blends with `a^(dt/blend_step)`, so
+    /// the PIC share's damping per second does not depend on the number of substeps (a
+    /// CFL-5 step is 4× longer than a CFL-1 one and would otherwise damp 4× less per
+    /// second). 0: `a` per step, whatever its length.
+    pub blend_step: f32,
     /// CFL number of the substeps.
     pub cfl: f32,
     /// Upper bound of one substep (s).
@@ -145,16 +165,23 @@ pub struct FlipConfig {
     pub pressure: PressureConfig,
     /// Rings of velocity extrapolation into the air (0: `⌈cfl⌉ + 2`).
     pub extrapolation_layers: u32,
+    /// Advect the particles through the mean of the grid velocity before and after the
+    /// step's forces (trapezoidal in time: exact for a steady acceleration) rather than
+    /// through the velocity after them, whose first-order error puts an accelerating
+    /// front ahead by ½·a·t·dt — 0.1 column widths of a dam break at 60 fps steps.
+    pub mean_velocity_advection: bool,
 }
 
 impl FlipConfig {
-    /// Defaults for a grid: g = 9.81 down, a = 0.95, CFL 1, max_dt 1/120 s, 8 particles
-    /// per cell, full jitter, seed 1, closed walls, MIC(0)-PCG to 1e-6.
+    /// Defaults for a grid: g = 9.81 down, a = 0.95 per [`BLEND_STEP`], CFL 1, max_dt 1/120 s, 8 particles
+    /// per cell, full jitter, seed 1, closed walls, MIC(0)-PCG to 1e-6, mean-velocity
+    /// advection.
     pub fn new(grid: MacGrid) -> Self {
         Self {
             grid,
             gravity: [0.0, -9.81, 0.0],
             blend: PIC_FLIP_BLEND,
+            blend_step: BLEND_STEP,
             cfl: 1.0,
             max_dt: 1.0 / 120.0,
             particles_per_axis: 2,
@@ -163,6 +190,7 @@ impl FlipConfig {
             open: [false; 6],
             pressure: PressureConfig::default(),
             extrapolation_layers: 0,
+            mean_velocity_advection: true,
         }
     }
 
@@ -177,6 +205,9 @@ impl FlipConfig {
         }
         if g.cell_count() > 1 << 28 {
             return bad("cells", g.cell_count() as f64);
+        }
+        if !(self.blend_step.is_finite() && self.blend_step >= 0.0) {
+            return bad("blend_step", self.blend_step as f64);
         }
         if !(g.dx.is_finite() && g.dx > 0.0) {
             return bad("dx", g.dx as f64);
@@ -851,7 +882,7 @@ impl FlipSolver {
             &mut self.pic,
             [&self.u[0], &self.u[1], &self.u[2]],
             [&self.u_old[0], &self.u_old[1], &self.u_old[2]],
-            self.cfg.blend,
+            step_blend(self.cfg.blend, self.cfg.blend_step, dt),
         );
         self.emitter_velocities(t0);
         rep.timings.g2p = clock.elapsed().as_secs_f64();
@@ -1232,6 +1263,8 @@ impl FlipSolver {
         let n = self.pos.len();
         self.flags.resize(n, KEEP);
         let u = [&self.u[0][..], &self.u[1][..], &self.u[2][..]];
+        let du = [&self.u_old[0][..], &self.u_old[1][..], &self.u_old[2][..]];
+        let avg = self.cfg.mean_velocity_advection;
         let size = g.size();
         let wall = 1e-3 * g.dx;
         let open = self.cfg.open;
@@ -1244,9 +1277,33 @@ impl FlipSolver {
             .zip(self.flags.par_iter_mut())
             .enumerate()
             .for_each(|(i, ((p, v), fl))| {
-                // RK2 (midpoint); the first stage u(x) was sampled by grid-to-particle.
-                let mut x = rk2_from(*p, dt, pic[i], |q| interpolate_velocity(&g, u, q));
+                // RK2 (midpoint) in sub-steps of at most a cell (`advection_substeps`: one
+                // for all but the fast particles of a step above CFL 1); the first stage
+                // u(x) was sampled by grid-to-particle. Walls and solids after each.
+                let vel = |q| {
+                    let a = interpolate_velocity(&g, u, q);
+                    if avg {
+                        let d = interpolate_velocity(&g, du, q);
+                        [a[0] - 0.5 * d[0], a[1] - 0.5 * d[1], a[2] - 0.5 * d[2]]
+                    } else {
+                        a
+                    }
+                };
+                let n = advection_substeps(pic[i], dt, g.dx);
+                let h = if n == 1 { dt } else { dt / n as f32 };
+                let k1 = if avg { vel(*p) } else { pic[i] };
+                let mut x = rk2_from(*p, h, k1, vel);
                 *fl = collide(&mut x, *p, v, size, wall, &open, solids, sm, t1);
+                let mut k = 1;
+                while k < n && (*fl == KEEP || *fl == PUSHED) {
+                    let prev = x;
+                    x = rk2(prev, h, vel);
+                    match collide(&mut x, prev, v, size, wall, &open, solids, sm, t1) {
+                        KEEP => {}
+                        f => *fl = f,
+                    }
+                    k += 1;
+                }
                 *p = x;
             });
         let (mut left, mut lost, mut pushed) = (0u32, 0u32, 0u32);
