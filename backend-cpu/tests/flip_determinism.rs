@@ -105,8 +105,14 @@ fn flip_seeded_runs_are_bit_identical_across_thread_counts() {
 /// steps damp the PIC share as much as one whole step, and `blend_step = 0` is `a` per step.
 #[test]
 fn the_step_blend_composes_over_substeps() {
-    use spindrift_cpu::flip::{step_blend, BLEND_STEP};
+    use spindrift_cpu::flip::{blend_step_for, step_blend};
     let a = 0.95f32;
+    // 1/360 s on the presets' grids, √-scaled with the cell (Froude).
+    let g = [0.0, -9.81, 0.0];
+    let step = blend_step_for(1.5 / 96.0, g);
+    assert!((step - 1.0 / 360.0).abs() < 2e-5, "{step}");
+    assert!((blend_step_for(4.0 * 1.5 / 96.0, g) - 2.0 * step).abs() < 1e-6);
+    const BLEND_STEP: f32 = 1.0 / 360.0;
     assert_eq!(step_blend(a, BLEND_STEP, BLEND_STEP), a);
     for dt in [1.0 / 600.0, 1.0 / 120.0, 1.0 / 60.0, 0.1] {
         let whole = step_blend(a, BLEND_STEP, dt);

@@ -50,10 +50,17 @@ const FINE: Step = Step {
     frames_60: false,
 };
 
-/// The presets' steps: CFL 5, at most a 60 fps frame, 60 fps frames.
+/// The presets' steps: CFL 5, at most half a 60 fps frame, 60 fps frames.
 const PRESET: Step = Step {
     cfl: 5.0,
-    max_dt: 1.0 / 60.0,
+    max_dt: 0.008_333_4,
+    frames_60: true,
+};
+
+/// One step per 60 fps frame (CFL 5, at most a frame): still within the bounds.
+const FRAME_STEPS: Step = Step {
+    cfl: 5.0,
+    max_dt: 1.0 / 60.0 + 1e-7,
     frames_60: true,
 };
 
@@ -170,13 +177,14 @@ fn check_against_experiment(exp: &[(f64, f64)], sim: &[(f64, f64)]) -> f64 {
     worst
 }
 
-/// The presets' large steps (CFL 5, a 60 fps frame at most: 1.6 substeps per frame here;
-/// particles advected through the mean velocity in sub-steps of at most a cell) meet the
-/// same bounds, and stay within 0.08 of the steps the dam-break preset took before (CFL 1,
-/// at most 0.004 s: 5.7 substeps per frame).
+/// The presets' large steps (CFL 5, at most half a 60 fps frame; particles advected
+/// through the mean velocity in sub-steps of at most a cell) and one step per frame meet
+/// the same bounds, and stay within 0.08 of the steps the dam-break preset took before
+/// (CFL 1, at most 0.004 s: 5.7 substeps per frame).
 #[test]
 fn flip_dam_break_front_at_cfl_5_matches_martin_moyce_and_the_fine_steps() {
     let exp = experiment();
+    check_against_experiment(&exp, &simulate_with(0.146, 16, 3.3, FRAME_STEPS));
     let coarse = simulate_with(0.146, 16, 3.3, PRESET);
     check_against_experiment(&exp, &coarse);
     let fine = simulate_with(0.146, 16, 3.3, SMALL_STEPS);

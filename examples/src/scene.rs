@@ -736,7 +736,7 @@ fn from_table(table: toml::Table, default_name: &str) -> Result<Scene> {
         grid,
         gravity,
         blend: f.flip.blend as f32,
-        blend_step: spindrift_cpu::flip::BLEND_STEP,
+        blend_step: spindrift_cpu::flip::blend_step_for(dx as f32, gravity),
         cfl: cfl as f32,
         max_dt: max_dt as f32,
         particles_per_axis: per_axis,

@@ -84,9 +84,10 @@ fn a_pool_of_one_steps_seeds_counts_its_drops() {
 
 #[test]
 fn whitewater_is_invariant_to_scene_size_and_step() {
-    // 1×: the preset's 1.5 m tank at 60 fps. 4×: a 6 m tank with the same cell count at
-    // half the frame rate and twice max_dt (every time ×2: Froude scaling), so frame k is
-    // at the same dimensionless time t·√(g/L). Quarter step: the 1× scene with max_dt / 4.
+    // 1×: the preset's 1.5 m tank at 60 fps (CFL 5, at most half a frame). 4×: a 6 m tank with
+    // the same cell count at half the frame rate and twice max_dt (every time ×2: Froude
+    // scaling), so frame k is at the same dimensionless time t·√(g/L). Quarter step: the
+    // 1× scene with max_dt / 4 at CFL 1.
     let t = tempfile::tempdir().unwrap();
     let a = reduced_run(&t.path().join("x1"), &[]);
     let b = reduced_run(
@@ -101,7 +102,7 @@ fn whitewater_is_invariant_to_scene_size_and_step() {
             "--set",
             "time.fps=30",
             "--set",
-            "time.max_dt=0.008",
+            "time.max_dt=0.0166668",
         ],
     );
     let lx = 1.5;
@@ -127,7 +128,7 @@ fn whitewater_is_invariant_to_scene_size_and_step() {
     let c = half_dam_break(
         &t.path().join("dt4"),
         (hit + 15) as u32,
-        &["--set", "time.max_dt=0.001"],
+        &["--set", "time.max_dt=0.0020834", "--set", "time.cfl=1"],
     );
     let sum = |s: &[serde_json::Value]| s[hit..hit + 15].iter().map(diffuse_total).sum::<u64>();
     let (sa, sc) = (sum(&a), sum(&c));

@@ -101,10 +101,20 @@ pub struct FluidBox {
     pub velocity: [f32; 3],
 }
 
-/// The step the default blend a = 0.95 is given for (s): 1/360, the mean substep of the
-/// presets when they ran at CFL 1 (5.9 per 60 fps frame), so that their flows keep the
-/// damping they were tuned with at any CFL number.
-pub const BLEND_STEP: f32 = 1.0 / 360.0;
+/// The step the default blend a = 0.95 is given for, in units of the grid's time scale
+/// `√(dx/|g|)`: 0.0696, so that on the presets' grids (dx = 1.5/96 m) it is 1/360 s, the
+/// mean substep they were tuned with at CFL 1 (5.9 per 60 fps frame). Scaling with
+/// `√dx` keeps the blend Froude-invariant: a scene scaled by s with every time scaled by
+/// √s damps alike.
+pub const BLEND_STEP_SCALE: f32 = 0.0696;
+
+/// [`FlipConfig::blend_step`] for a grid spacing and gravity: `BLEND_STEP_SCALE·√(dx/|g|)`
+/// (for no gravity, `|g|` = 9.81).
+pub fn blend_step_for(dx: f32, gravity: [f32; 3]) -> f32 {
+    let g = (gravity[0] * gravity[0] + gravity[1] * gravity[1] + gravity[2] * gravity[2]).sqrt();
+    let g = if g > 0.0 && g.is_finite() { g } else { 9.81 };
+    BLEND_STEP_SCALE * (dx / g).sqrt()
+}
 
 /// The blend of one step of `dt`: `a^(dt/blend_step)` (`a` itself for `blend_step` 0).
 #[inline]
@@ -173,7 +183,7 @@ pub struct FlipConfig {
 }
 
 impl FlipConfig {
-    /// Defaults for a grid: g = 9.81 down, a = 0.95 per [`BLEND_STEP`], CFL 1, max_dt 1/120 s, 8 particles
+    /// Defaults for a grid: g = 9.81 down, a = 0.95 per [`blend_step_for`] the grid, CFL 1, max_dt 1/120 s, 8 particles
     /// per cell, full jitter, seed 1, closed walls, MIC(0)-PCG to 1e-6, mean-velocity
     /// advection.
     pub fn new(grid: MacGrid) -> Self {
@@ -181,7 +191,7 @@ impl FlipConfig {
             grid,
             gravity: [0.0, -9.81, 0.0],
             blend: PIC_FLIP_BLEND,
-            blend_step: BLEND_STEP,
+            blend_step: blend_step_for(grid.dx, [0.0, -9.81, 0.0]),
             cfl: 1.0,
             max_dt: 1.0 / 120.0,
             particles_per_axis: 2,
