@@ -177,6 +177,7 @@ pub(super) fn from_table(table: toml::Table, default_name: &str) -> Result<Scene
         grid,
         gravity,
         blend: f.flip.blend as f32,
+        blend_step: spindrift_cpu::flip::blend_step_for(dx as f32, gravity),
         cfl: cfl as f32,
         max_dt: max_dt as f32,
         particles_per_axis: per_axis,
@@ -190,6 +191,7 @@ pub(super) fn from_table(table: toml::Table, default_name: &str) -> Result<Scene
             separating: f.flip.separating,
         },
         extrapolation_layers: f.flip.extrapolation_layers as u32,
+        mean_velocity_advection: true,
     };
     flip.validate()?;
     // Fluid.
