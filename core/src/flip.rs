@@ -232,6 +232,23 @@ pub fn interpolate_velocity(grid: &MacGrid, u: [&[f32]; 3], p: [f32; 3]) -> [f32
     ]
 }
 
+/// The mean of the grid velocity before and after a step's forces at `p`: `u − ½·du`, `u`
+/// the velocity after them and `du` its change (one stencil per component for both).
+#[inline]
+pub fn interpolate_mean_velocity(
+    grid: &MacGrid,
+    u: [&[f32]; 3],
+    du: [&[f32]; 3],
+    p: [f32; 3],
+) -> [f32; 3] {
+    let mut out = [0.0f32; 3];
+    for (a, o) in out.iter_mut().enumerate() {
+        let [ui, di] = interpolate2(grid, a, u[a], du[a], p);
+        *o = ui - 0.5 * di;
+    }
+    out
+}
+
 /// Midpoint (RK2) step of `p` through the velocity field `vel` over `dt`:
 /// `p + dt·v(p + ½dt·v(p))` (Bridson 2015 §3.1).
 #[inline]

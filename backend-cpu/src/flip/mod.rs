@@ -42,8 +42,9 @@ use pressure::{apply_pressure, PressureSolver, AIR, EMITTER, FLUID};
 use rayon::prelude::*;
 use solids::{face_corners, face_fractions, static_node_phi, SolidSet};
 use spindrift_core::flip::{
-    advection_substeps, cfl_dt, cfl_speed, face_open_fraction, interpolate_velocity,
-    jittered_position, rk2, rk2_from, sphere_sdf, split_substep, MacGrid, PIC_FLIP_BLEND,
+    advection_substeps, cfl_dt, cfl_speed, face_open_fraction, interpolate_mean_velocity,
+    interpolate_velocity, jittered_position, rk2, rk2_from, sphere_sdf, split_substep, MacGrid,
+    PIC_FLIP_BLEND,
 };
 use std::time::Instant;
 
@@ -723,6 +724,18 @@ impl FlipSolver {
 
     /// The substep the CFL condition allows now.
     pub fn cfl_step(&self) -> Result<f32, FlipError> {
+        let dx = self.cfg.grid.dx;
+        Ok(cfl_dt(
+            self.speed_bound()?,
+            dx,
+            self.cfg.cfl,
+            self.cfg.max_dt,
+        ))
+    }
+
+    /// The speed the CFL condition bounds a step by: the fastest particle, emitter or
+    /// sphere plus `√(5·dx·|g|)` ([`cfl_speed`]).
+    fn speed_bound(&self) -> Result<f32, FlipError> {
         let mut s = self.max_speed();
         if !s.is_finite() {
             return Err(FlipError::NonFinite {
@@ -742,13 +755,7 @@ impl FlipSolver {
         }
         let g = self.cfg.gravity;
         let gmag = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-        let dx = self.cfg.grid.dx;
-        Ok(cfl_dt(
-            cfl_speed(s, dx, gmag),
-            dx,
-            self.cfg.cfl,
-            self.cfg.max_dt,
-        ))
+        Ok(cfl_speed(s, self.cfg.grid.dx, gmag))
     }
 
     /// Advances one frame of `frame_dt` seconds in CFL-limited substeps.
@@ -841,7 +848,11 @@ impl FlipSolver {
         rep.timings.p2g = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        self.extrapolate();
+        // Rings of extrapolation: as many as the step moves a particle (its CFL number,
+        // rounded up) plus two, at most the configured `⌈cfl⌉ + 2`: a step shorter than
+        // the CFL limit (capped by max_dt or the frame) needs fewer.
+        let rings = self.step_rings(dt);
+        self.extrapolate(rings);
         rep.timings.extrapolate = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
@@ -875,7 +886,7 @@ impl FlipSolver {
         rep.timings.pressure = clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
-        self.extrapolate();
+        self.extrapolate(rings);
         rep.timings.extrapolate += clock.elapsed().as_secs_f64();
 
         let clock = Instant::now();
@@ -893,6 +904,7 @@ impl FlipSolver {
             [&self.u[0], &self.u[1], &self.u[2]],
             [&self.u_old[0], &self.u_old[1], &self.u_old[2]],
             step_blend(self.cfg.blend, self.cfg.blend_step, dt),
+            self.cfg.mean_velocity_advection,
         );
         self.emitter_velocities(t0);
         rep.timings.g2p = clock.elapsed().as_secs_f64();
@@ -1223,8 +1235,7 @@ impl FlipSolver {
         }
     }
 
-    fn extrapolate(&mut self) {
-        let layers = self.cfg.layers();
+    fn extrapolate(&mut self, layers: u32) {
         for a in 0..3 {
             transfer::extrapolate(
                 self.cfg.grid.face_dims(a),
@@ -1234,6 +1245,25 @@ impl FlipSolver {
                 &mut self.frontier,
                 &mut self.next,
             );
+        }
+    }
+
+    /// The extrapolation rings a step of `dt` needs (see `step`).
+    fn step_rings(&self, dt: f32) -> u32 {
+        let max = self.cfg.layers();
+        if self.cfg.extrapolation_layers > 0 {
+            return max;
+        }
+        match self.speed_bound() {
+            Ok(s) => {
+                let cells = (s * dt / self.cfg.grid.dx).ceil();
+                if cells.is_finite() {
+                    (cells.max(1.0) as u32 + 2).min(max)
+                } else {
+                    max
+                }
+            }
+            Err(_) => max,
         }
     }
 
@@ -1291,18 +1321,16 @@ impl FlipSolver {
                 // for all but the fast particles of a step above CFL 1); the first stage
                 // u(x) was sampled by grid-to-particle. Walls and solids after each.
                 let vel = |q| {
-                    let a = interpolate_velocity(&g, u, q);
                     if avg {
-                        let d = interpolate_velocity(&g, du, q);
-                        [a[0] - 0.5 * d[0], a[1] - 0.5 * d[1], a[2] - 0.5 * d[2]]
+                        interpolate_mean_velocity(&g, u, du, q)
                     } else {
-                        a
+                        interpolate_velocity(&g, u, q)
                     }
                 };
+                // k1 = vel(p), sampled by grid-to-particle.
                 let n = advection_substeps(pic[i], dt, g.dx);
                 let h = if n == 1 { dt } else { dt / n as f32 };
-                let k1 = if avg { vel(*p) } else { pic[i] };
-                let mut x = rk2_from(*p, h, k1, vel);
+                let mut x = rk2_from(*p, h, pic[i], vel);
                 *fl = collide(&mut x, *p, v, size, wall, &open, solids, sm, t1);
                 let mut k = 1;
                 while k < n && (*fl == KEEP || *fl == PUSHED) {

@@ -180,6 +180,7 @@ pub(crate) fn g2p(
     u: [&[f32]; 3],
     du: [&[f32]; 3],
     a: f32,
+    mean: bool,
 ) {
     pic.resize(pos.len(), [0.0; 3]);
     vel.par_iter_mut()
@@ -189,7 +190,9 @@ pub(crate) fn g2p(
             let mut w = *v;
             for c in 0..3 {
                 let [ui, di] = interpolate2(g, c, u[c], du[c], x);
-                k1[c] = ui;
+                // The advection's first stage: the velocity after the step, or the mean of
+                // the velocities before and after it.
+                k1[c] = if mean { ui - 0.5 * di } else { ui };
                 w[c] = blend(v[c] + di, ui, a); // eq. 3
             }
             *v = w;
