@@ -172,6 +172,7 @@ pub(crate) fn p2g(
 
 /// Grid-to-particle (eq. 3): `v ← a·(v + Δu(x)) + (1 − a)·u(x)` with `Δu` the grid change
 /// over the step. `pic` receives `u(x)`, the first stage of the RK2 advection.
+#[allow(clippy::too_many_arguments)] // the stage's buffers and its two scalars, as its callers hold them
 pub(crate) fn g2p(
     g: &MacGrid,
     pos: &[[f32; 3]],
