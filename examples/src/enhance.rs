@@ -69,8 +69,6 @@ use anyhow::{anyhow, bail, Context, Result};
 use glam::Vec3;
 use serde::Serialize;
 use spindrift_core::capture::CaptureParams;
-use spindrift_core::level::MAX_LAYERS;
-use spindrift_core::params::SetError;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
 use spindrift_cpu::diffuse::{ply_file_name, Aabb, FluidGrid, ProjectedGrid, SceneGeometry};
@@ -176,49 +174,17 @@ fn settings(sets: &[String]) -> Result<Settings> {
         };
         match section.as_str() {
             "analysis" => {
-                for (k, v) in t {
-                    let key = format!("analysis.{k}");
-                    match k.as_str() {
-                        "layers" => {
-                            let n = v.as_integer().unwrap_or(-1);
-                            if !(1..=MAX_LAYERS as i64).contains(&n) {
-                                bail!("{key} = {v}: must be an integer from 1 to {MAX_LAYERS}");
-                            }
-                            st.layers = n as usize;
-                        }
-                        "lambda" => {
-                            let l = num(&key, &v)?;
-                            if !(l.is_finite() && l >= 0.0) {
-                                bail!(
-                                    "{key} = {l}: must be a finite number ≥ 0 (particle diameters)"
-                                );
-                            }
-                            st.lambda_dp = l as f32;
-                        }
-                        "v_ref" => {
-                            let r = num(&key, &v)?;
-                            if !(r.is_finite() && r > 0.0) {
-                                bail!("{key} = {r}: must be positive");
-                            }
-                            st.v_ref = Some(r as f32);
-                        }
-                        _ => {
-                            let s = match &v {
-                                toml::Value::String(s) => s.clone(),
-                                other => other.to_string(),
-                            };
-                            match st.params.set(&k, &s) {
-                                Ok(()) => {}
-                                Err(SetError::UnknownKey) => bail!(
-                                    "{key}: unknown key (known: layers, lambda, v_ref, {})",
-                                    AnalysisParams::KEYS.join(", ")
-                                ),
-                                Err(SetError::BadValue) => {
-                                    return Err(spindrift_pipeline::limits::bad_value(&key, &k, &s).into())
-                                }
-                            }
-                        }
-                    }
+                // The scene reader's own parser: the same keys, values and messages.
+                let ak = spindrift_pipeline::scene::analysis_keys(&t)?;
+                st.params = ak.params;
+                if let Some(n) = ak.layers {
+                    st.layers = n;
+                }
+                if let Some(l) = ak.lambda {
+                    st.lambda_dp = l as f32;
+                }
+                if let Some(r) = ak.v_ref {
+                    st.v_ref = Some(r as f32);
                 }
             }
             "capture" => {

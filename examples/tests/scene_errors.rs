@@ -193,3 +193,61 @@ fn command_line_errors_keep_clap_s_details_on_one_line() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("not found"), "{err}");
 }
+
+/// `run`'s scene and `enhance --set` read the `[analysis]` keys with one parser
+/// (`spindrift_pipeline::scene::analysis_keys`): the same bad value is refused with the same
+/// message (the scene's names the scene first).
+#[test]
+fn run_and_enhance_refuse_bad_analysis_keys_alike() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("in");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::write(
+        dir.join("frame_0.ply"),
+        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n",
+    )
+    .unwrap();
+    let pattern = format!("{}/frame_*.ply", dir.display());
+    for set in [
+        "analysis.layers=99",
+        "analysis.layers=2.5",
+        "analysis.lambda=-1",
+        "analysis.v_ref=0",
+        "analysis.nope=1",
+        "analysis.solver=\"bogus\"",
+    ] {
+        let line = |args: &[&str]| {
+            let o = Command::new(env!("CARGO_BIN_EXE_spindrift"))
+                .args(args)
+                .output()
+                .unwrap();
+            assert!(!o.status.success(), "{args:?}");
+            let e = String::from_utf8_lossy(&o.stderr).trim().to_string();
+            assert_eq!(e.lines().count(), 1, "{e}");
+            e
+        };
+        let out = t.path().join("out");
+        let r = line(&[
+            "run",
+            "dam-break",
+            "--output",
+            out.to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        let e = line(&[
+            "enhance",
+            "--particles",
+            &pattern,
+            "--particle-diameter",
+            "0.01",
+            "--output",
+            out.to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        let msg = e.strip_prefix("error: ").unwrap_or(&e);
+        assert!(msg.starts_with("analysis."), "{set}: {e}");
+        assert!(r.ends_with(msg), "{set}: run says `{r}`, enhance `{e}`");
+    }
+}

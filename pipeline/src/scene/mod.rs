@@ -47,7 +47,7 @@ mod validate;
 pub use keys::{apply_set, open_sides};
 pub use presets::{preset, PRESETS};
 pub use sections::{DiffuseDef, OutputDef};
-pub use validate::check_render;
+pub use validate::{analysis_keys, check_render, AnalysisKeys};
 
 use crate::Error;
 use spindrift_core::capture::CaptureParams;

@@ -347,63 +347,13 @@ pub(super) fn from_table(table: toml::Table, default_name: &str) -> Result<Scene
         ));
     }
     // Analysis.
-    let mut params = AnalysisParams::default();
-    let mut layers = 1usize;
-    let mut lambda = 3.0f64;
-    let mut v_ref = None;
-    for (k, v) in &f.analysis {
-        let key = format!("analysis.{k}");
-        let num = || -> Result<f64, Error> {
-            v.as_float()
-                .or_else(|| v.as_integer().map(|i| i as f64))
-                .ok_or_else(|| key_err(&key, format!("expected a number, got {v}")))
-        };
-        match k.as_str() {
-            "layers" => {
-                let n = v
-                    .as_integer()
-                    .ok_or_else(|| key_err(&key, format!("expected an integer, got {v}")))?;
-                if !(1..=MAX_LAYERS as i64).contains(&n) {
-                    return Err(Error::key_value(
-                        &key,
-                        n,
-                        format!("must be from 1 to {MAX_LAYERS}"),
-                    ));
-                }
-                layers = n as usize;
-            }
-            "lambda" => {
-                lambda = num()?;
-                if !(lambda.is_finite() && lambda >= 0.0) {
-                    return Err(Error::key_value(
-                        &key,
-                        lambda,
-                        "must be a finite number ≥ 0 (particle diameters)",
-                    ));
-                }
-            }
-            "v_ref" => v_ref = Some(positive(&key, num()?)?),
-            _ => {
-                let s = match v {
-                    toml::Value::String(s) => s.clone(),
-                    other => other.to_string(),
-                };
-                match params.set(k, &s) {
-                    Ok(()) => {}
-                    Err(SetError::UnknownKey) => {
-                        return Err(key_err(
-                            &key,
-                            format!(
-                                "unknown key (known: layers, lambda, v_ref, {})",
-                                AnalysisParams::KEYS.join(", ")
-                            ),
-                        ))
-                    }
-                    Err(SetError::BadValue) => return Err(crate::limits::bad_value(&key, k, &s)),
-                }
-            }
-        }
-    }
+    let ak = analysis_keys(&f.analysis)?;
+    let (params, layers, lambda, v_ref) = (
+        ak.params,
+        ak.layers.unwrap_or(1),
+        ak.lambda.unwrap_or(3.0),
+        ak.v_ref,
+    );
     let mut scales = SceneScales::new(dp as f32, pixel as f32, size[1] as f32)
         .with_scene_width(size[0].max(size[2]) as f32);
     scales.lambda = (lambda * dp) as f32;
@@ -439,4 +389,80 @@ pub(super) fn from_table(table: toml::Table, default_name: &str) -> Result<Scene
         output: f.output,
         render: f.render,
     })
+}
+
+/// The `[analysis]` keys of a scene file, or of `enhance --set analysis.*`: `layers`,
+/// `lambda` (particle diameters), `v_ref` and the keys of [`AnalysisParams`] (`…KEYS`). The
+/// one reader of them, so the scene and `enhance` accept and refuse the same values.
+#[derive(Clone, Debug, Default)]
+pub struct AnalysisKeys {
+    /// The parameters, from their defaults with the table's keys applied.
+    pub params: AnalysisParams,
+    /// `layers` (#D), when given.
+    pub layers: Option<usize>,
+    /// `lambda` in particle diameters, when given.
+    pub lambda: Option<f64>,
+    /// `v_ref`, when given.
+    pub v_ref: Option<f64>,
+}
+
+/// Reads the `[analysis]` table (see [`AnalysisKeys`]); an unknown key or a bad value is an
+/// error naming `analysis.KEY`.
+pub fn analysis_keys(table: &toml::Table) -> Result<AnalysisKeys, Error> {
+    let mut out = AnalysisKeys::default();
+    for (k, v) in table {
+        let key = format!("analysis.{k}");
+        let num = || -> Result<f64, Error> {
+            v.as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .ok_or_else(|| key_err(&key, format!("expected a number, got {v}")))
+        };
+        match k.as_str() {
+            "layers" => {
+                let n = v
+                    .as_integer()
+                    .ok_or_else(|| key_err(&key, format!("expected an integer, got {v}")))?;
+                if !(1..=MAX_LAYERS as i64).contains(&n) {
+                    return Err(Error::key_value(
+                        &key,
+                        n,
+                        format!("must be from 1 to {MAX_LAYERS}"),
+                    ));
+                }
+                out.layers = Some(n as usize);
+            }
+            "lambda" => {
+                let lambda = num()?;
+                out.lambda = Some(lambda);
+                if !(lambda.is_finite() && lambda >= 0.0) {
+                    return Err(Error::key_value(
+                        &key,
+                        lambda,
+                        "must be a finite number ≥ 0 (particle diameters)",
+                    ));
+                }
+            }
+            "v_ref" => out.v_ref = Some(positive(&key, num()?)?),
+            _ => {
+                let s = match v {
+                    toml::Value::String(s) => s.clone(),
+                    other => other.to_string(),
+                };
+                match out.params.set(k, &s) {
+                    Ok(()) => {}
+                    Err(SetError::UnknownKey) => {
+                        return Err(key_err(
+                            &key,
+                            format!(
+                                "unknown key (known: layers, lambda, v_ref, {})",
+                                AnalysisParams::KEYS.join(", ")
+                            ),
+                        ))
+                    }
+                    Err(SetError::BadValue) => return Err(crate::limits::bad_value(&key, k, &s)),
+                }
+            }
+        }
+    }
+    Ok(out)
 }
