@@ -19,8 +19,8 @@
 //!
 //! Units: world units (metres) and seconds. A signed distance is negative inside a solid.
 //!
-//! (Over 600 lines: the shared FLIP math is ~510 lines; the rest is its unit tests (line
-//! 518 on).)
+//! (Over 600 lines: the shared FLIP math is ~555 lines; the rest is its unit tests (line
+//! 557 on).)
 
 use crate::rng::{uniform, Counter};
 

@@ -60,7 +60,7 @@
 //! positions are in the input's world coordinates.
 //!
 //! (Over 600 lines: argument handling, input matching and the frame loop of one command,
-//! then its unit tests (line 1041 on); the loop drives the library's `Enhancer`, and
+//! then its unit tests (line 1007 on); the loop drives the library's `Enhancer`, and
 //! moving the input matching into the library is left to issue 13's later items.)
 
 use crate::backend::BackendChoice;

@@ -193,20 +193,19 @@ pub fn main(a: RenderArgs) -> Result<()> {
     }
     let p = &rep.passes;
     println!(
-        "{} frames rendered by {} into {} (render_NNNN.png{}{}): mean {:.1} ms/frame (background {:.1}, splat {:.1}, smooth {:.1}, shade {:.1}, whitewater {:.1}, composite {:.1}){}",
+        "{} frames rendered by {} into {} (render_NNNN.png{}{}): mean {:.1} ms/frame ({}){}",
         rep.frames,
         rep.backend,
         opts.outputs.dir.display(),
         if a.mesh { ", surface_NNNN.ply" } else { "" },
         if a.pov { ", scene_NNNN.pov" } else { "" },
         p.total(),
-        p.background,
-        p.splat,
-        p.smooth,
-        p.shade,
-        p.whitewater,
-        p.composite,
-        if a.mesh || a.pov { format!(", mesh {:.1} ms/frame", rep.mesh_ms) } else { String::new() }
+        p.split(1),
+        if a.mesh || a.pov {
+            format!(", mesh {:.1} ms/frame", rep.mesh_ms)
+        } else {
+            String::new()
+        }
     );
     match rep.movie {
         Some(m) => println!("movie: {}", m.display()),
@@ -293,19 +292,14 @@ impl RunRender {
         let rep = render_folder(&self.opts.outputs.dir, &self.opts).map_err(one_line)?;
         let p = &rep.passes;
         Ok(format!(
-            "rendered {} frames ({}) at {}×{} in {:.1} s ({:.0} ms/frame: background {:.0}, splat {:.0}, smooth {:.0}, shade {:.0}, whitewater {:.0}, composite {:.0}); movie: {}",
+            "rendered {} frames ({}) at {}×{} in {:.1} s ({:.0} ms/frame: {}); movie: {}",
             rep.frames,
             rep.backend,
             self.opts.size[0],
             self.opts.size[1],
             t.elapsed().as_secs_f64(),
             p.total(),
-            p.background,
-            p.splat,
-            p.smooth,
-            p.shade,
-            p.whitewater,
-            p.composite,
+            p.split(0),
             rep.movie
                 .as_deref()
                 .and_then(Path::file_name)

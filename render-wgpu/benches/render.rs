@@ -7,57 +7,11 @@
 //! Per-pass times are wall-clock around each pass's upload, submission and wait.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use glam::Vec3;
-use spindrift_render::{Camera, Class, DiffusePoint, Domain, Frame, Look, PassTimings};
+use spindrift_render::{Camera, Frame, Look, PassTimings};
 use spindrift_render_wgpu::GpuRenderer;
 
-/// A dam-break-like frame: a tilted slab of fluid on a 8-per-cell jittered lattice (250k
-/// particles at d_p = 0.62·dx) and 100k diffuse particles spread above and in it (the CPU
-/// benchmark's scene, verbatim).
-fn scene() -> (Domain, Vec<[f32; 3]>, Vec<DiffusePoint>) {
-    let dx = 1.5 / 96.0f32;
-    let h = 0.5 * dx;
-    let mut s = 0x2545_F491u32;
-    let mut rnd = move || {
-        s ^= s << 13;
-        s ^= s >> 17;
-        s ^= s << 5;
-        s as f32 / u32::MAX as f32
-    };
-    let mut fluid = Vec::with_capacity(250_000);
-    'fill: for i in 0..192 {
-        for k in 0..96 {
-            let x = (i as f32 + 0.5) * h;
-            let top = 0.45 - 0.25 * x / 1.5;
-            for j in 0..((top / h) as i32) {
-                fluid.push([
-                    x + (rnd() - 0.5) * h,
-                    (j as f32 + 0.5) * h,
-                    (k as f32 + 0.5) * h,
-                ]);
-                if fluid.len() == 250_000 {
-                    break 'fill;
-                }
-            }
-        }
-    }
-    let diffuse = (0..100_000)
-        .map(|i| DiffusePoint {
-            position: [rnd() * 1.5, rnd() * 0.6, rnd() * 0.75],
-            class: [Class::Spray, Class::Foam, Class::Bubble][i % 3],
-        })
-        .collect();
-    let d_p = (6.0 / std::f32::consts::PI * dx * dx * dx / 8.0).cbrt();
-    let dom = Domain {
-        min: Vec3::ZERO,
-        max: Vec3::new(1.5, 1.0, 0.75),
-        particle_diameter: d_p,
-    };
-    (dom, fluid, diffuse)
-}
-
 fn bench(c: &mut Criterion) {
-    let (dom, fluid, diffuse) = scene();
+    let (dom, fluid, diffuse) = spindrift_render::synthetic::benchmark_frame();
     let cam = Camera::three_quarter(dom.min, dom.max, 1280, 720);
     let mut r = match GpuRenderer::new(cam, Look::default()) {
         Ok(r) => r,

@@ -249,38 +249,7 @@ fn matches_cpu_dam_break_with_solids() {
 #[test]
 #[ignore]
 fn matches_cpu_benchmark_scene_1280x720() {
-    let dx = 1.5 / 96.0f32;
-    let h = 0.5 * dx;
-    let mut rnd = common::rng(0x2545_F491);
-    let mut fluid = Vec::with_capacity(250_000);
-    'fill: for i in 0..192 {
-        for k in 0..96 {
-            let x = (i as f32 + 0.5) * h;
-            let top = 0.45 - 0.25 * x / 1.5;
-            for j in 0..((top / h) as i32) {
-                fluid.push([
-                    x + (rnd() - 0.5) * h,
-                    (j as f32 + 0.5) * h,
-                    (k as f32 + 0.5) * h,
-                ]);
-                if fluid.len() == 250_000 {
-                    break 'fill;
-                }
-            }
-        }
-    }
-    let diffuse: Vec<DiffusePoint> = (0..100_000)
-        .map(|i| DiffusePoint {
-            position: [rnd() * 1.5, rnd() * 0.6, rnd() * 0.75],
-            class: [Class::Spray, Class::Foam, Class::Bubble][i % 3],
-        })
-        .collect();
-    let d_p = (6.0 / std::f32::consts::PI * dx * dx * dx / 8.0).cbrt();
-    let dom = Domain {
-        min: Vec3::ZERO,
-        max: Vec3::new(1.5, 1.0, 0.75),
-        particle_diameter: d_p,
-    };
+    let (dom, fluid, diffuse) = spindrift_render::synthetic::benchmark_frame();
     let cam = Camera::three_quarter(dom.min, dom.max, 1280, 720);
     let frame = Frame {
         fluid: &fluid,

@@ -30,6 +30,7 @@ pub mod sequence;
 pub mod shade;
 pub mod smooth;
 pub mod splat;
+pub mod synthetic;
 pub mod whitewater;
 
 pub use camera::{Camera, View};

@@ -39,6 +39,16 @@ impl PassTimings {
     pub fn total(&self) -> f64 {
         self.background + self.splat + self.smooth + self.shade + self.whitewater + self.composite
     }
+
+    /// `background B, splat S, smooth M, shade H, whitewater W, composite C` in ms with
+    /// `decimals` digits, as the command line reports a render.
+    pub fn split(&self, decimals: usize) -> String {
+        let d = decimals;
+        format!(
+            "background {:.d$}, splat {:.d$}, smooth {:.d$}, shade {:.d$}, whitewater {:.d$}, composite {:.d$}",
+            self.background, self.splat, self.smooth, self.shade, self.whitewater, self.composite
+        )
+    }
 }
 
 /// The intermediate images of the last frame, for tests and debugging.

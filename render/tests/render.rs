@@ -7,24 +7,6 @@ use glam::Vec3;
 use spindrift_render::splat::EMPTY;
 use spindrift_render::{Camera, Domain, Frame, Look, Renderer};
 
-/// Boundary pixels of `mask`: inside, with a 4-neighbour outside.
-fn boundary(mask: &[bool], w: usize, h: usize) -> Vec<(usize, usize)> {
-    let mut b = Vec::new();
-    for y in 1..h - 1 {
-        for x in 1..w - 1 {
-            if mask[y * w + x]
-                && (!mask[y * w + x - 1]
-                    || !mask[y * w + x + 1]
-                    || !mask[(y - 1) * w + x]
-                    || !mask[(y + 1) * w + x])
-            {
-                b.push((x, y));
-            }
-        }
-    }
-    b
-}
-
 fn ball_render(look: Look) -> (Renderer, f32, f32) {
     let (fluid, d_p) = common::ball(Vec3::ZERO, 0.3, 0.01);
     let cam = Camera {
@@ -63,7 +45,7 @@ fn a_ball_renders_as_its_projected_disc_within_one_pixel() {
     let (r, rho, _) = ball_render(Look::default());
     let mask: Vec<bool> = r.buffers.depth.iter().map(|&z| z != EMPTY).collect();
     let (mut worst, mut n) = (0.0f32, 0);
-    for (x, y) in boundary(&mask, 120, 120) {
+    for (x, y) in common::boundary(&mask, 120, 120) {
         let d = ((x as f32 + 0.5 - 60.0).powi(2) + (y as f32 + 0.5 - 60.0).powi(2)).sqrt();
         // The edge lies between this centre and the outside neighbour's: d + ½.
         worst = worst.max((d + 0.5 - rho).abs());
@@ -93,7 +75,7 @@ fn smoothing_keeps_the_silhouette_and_stays_within_its_bound() {
     );
     let mut worst_edge = 0.0f32;
     let mut worst = 0.0f32;
-    let edge = boundary(&raw, 120, 120);
+    let edge = common::boundary(&raw, 120, 120);
     for (i, (&a, &s)) in b.raw_depth.iter().zip(&b.depth).enumerate() {
         if a != EMPTY {
             worst = worst.max((a - s).abs() / d_p);

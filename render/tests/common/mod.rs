@@ -44,3 +44,21 @@ pub fn slab(lo: Vec3, hi: Vec3, h: f32, jitter: f32) -> (Vec<[f32; 3]>, f32) {
     }
     (v, (6.0 / std::f32::consts::PI * h * h * h).cbrt())
 }
+
+/// Boundary pixels of `mask`: inside, with a 4-neighbour outside.
+pub fn boundary(mask: &[bool], w: usize, h: usize) -> Vec<(usize, usize)> {
+    let mut b = Vec::new();
+    for y in 1..h - 1 {
+        for x in 1..w - 1 {
+            if mask[y * w + x]
+                && (!mask[y * w + x - 1]
+                    || !mask[y * w + x + 1]
+                    || !mask[(y - 1) * w + x]
+                    || !mask[(y + 1) * w + x])
+            {
+                b.push((x, y));
+            }
+        }
+    }
+    b
+}
