@@ -1,21 +1,36 @@
-//! Depth capture and peeling on the CPU (twin of `core::capture`): each particle is splatted
-//! into the pixels of its footprint, never tested against every pixel.
+//! Depth capture and peeling on the CPU (twin of `core::capture`): every pixel looks only at
+//! the particles that can reach it, and a layer touches only the particles near its surface.
 //!
-//! Particles are binned by the pixel row of their centre (a stable counting sort). The
-//! image is cut into bands of [`BAND`] rows processed in parallel; a band visits the
-//! particles of its rows and of the rows within the footprint reach around it, in bin
-//! order (row, then particle index), and applies the core's per-pixel functions:
-//! * depth: the minimum of [`sphere_depth`] (exact in any order);
-//! * velocity: `Σ W·v / Σ W` with [`velocity_weight`], summed in bin order.
+//! ## The cells
+//! Particles are binned by the pixel containing their centre (a stable counting sort), and
+//! each pixel's "cell" is sorted by `g = camera_y − y`, the depth of the centre below the
+//! camera (top first). The active particles of a cell are the tail `[live, end)` of its list;
+//! peeling moves the peeled ones in front of `live`, keeping the tail sorted.
 //!
-//! Peeling maps [`peel_test`] over the particles. [`capture_frame`] runs the whole
-//! sequence of `#D` layers.
+//! ## Depth (a min-reduction, exact in any order)
+//! Each pixel visits the cells within `⌊½ + r/s + slack⌋` of its own and, in each, the
+//! particles from the top down, applying [`sphere_depth`]. A sphere's depth at any pixel is
+//! at least `g − √(r·r)` (in floating point too: `√(r² − ρ²) ≤ √(r²)`), so a cell's scan
+//! stops at the first particle with `g − √(r·r) ≥` the pixel's best depth so far.
+//!
+//! ## Velocity (`Σ W·v / Σ W`, summed in row order, then particle index)
+//! A particle more than `h` below the deepest surface within the kernel's reach of its pixel
+//! has weight 0 everywhere; in a cell sorted by `g` those form the tail, so a row's
+//! candidates are the heads of its cells. The candidates of each row are put in particle
+//! order and splatted into the pixels of their [`CaptureParams::footprint`] with
+//! [`velocity_weight`], in rows top to bottom: every pixel sums the same terms in the same
+//! order as a splat of all active particles in (row, index) order would.
+//!
+//! ## Peeling
+//! [`peel_test`] against the layer at the particle's own pixel, which is its cell's pixel.
+//! [`capture_frame`] runs the whole sequence of `#D` layers; [`peel`] is the same test over
+//! a flat list of particles.
 
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
 use spindrift_core::capture::{
     check_capture_buffers, distance2, particle_depth, peel_test, sphere_depth, surface_point,
-    velocity_weight, Capture, CaptureParams,
+    velocity_weight, Capture, CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::{is_fluid, EMPTY};
 
@@ -46,210 +61,344 @@ impl LayerCapture {
     }
 }
 
-/// Scratch of the capture: the row bins (reused across the layers of a frame).
+/// A particle in its cell: centre, depth `g = camera_y − y` and index.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Slot {
+    pos: [f32; 3],
+    g: f32,
+    index: u32,
+}
+
+/// Scratch of the capture: the particles binned into cells (reused across the layers of a
+/// frame and across frames).
 #[derive(Clone, Debug, Default)]
 pub struct CaptureScratch {
+    slots: Vec<Slot>,
+    /// `start[c]..start[c + 1]`: the slots of cell `c`.
+    start: Vec<u32>,
+    /// `live[c]..start[c + 1]`: the active slots of cell `c`.
+    live: Vec<u32>,
+    cell: Vec<u32>,
     order: Vec<u32>,
-    row_start: Vec<u32>,
+}
+
+/// Cell order: top first; NaN last (it never hits, never carries weight and is peeled only
+/// where a pixel has no fluid, which peels the whole cell).
+#[inline]
+fn depth_key(s: &Slot) -> u32 {
+    let b = s.g.to_bits();
+    if s.g.is_nan() {
+        u32::MAX
+    } else if b >> 31 == 1 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+/// Sorts a cell by [`depth_key`]: an insertion sort, as cells hold a handful of particles.
+fn sort_cell(cell: &mut [Slot]) {
+    for i in 1..cell.len() {
+        let x = cell[i];
+        let kx = depth_key(&x);
+        let mut j = i;
+        while j > 0 && depth_key(&cell[j - 1]) > kx {
+            cell[j] = cell[j - 1];
+            j -= 1;
+        }
+        cell[j] = x;
+    }
 }
 
 impl CaptureScratch {
-    /// Bins `n` particles by the pixel row of their centre (stable counting sort).
-    pub fn bin(&mut self, p: &CaptureParams, n: usize, pos: impl Fn(usize) -> [f32; 3] + Sync) {
-        let h = p.height as usize;
-        let rows: Vec<u32> = (0..n)
+    /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
+    /// depth; all of them active. A stable counting sort by row (serial, on indices), then
+    /// each row in parallel: a stable counting sort by column, the slots, the cell sorts.
+    fn bin(
+        &mut self,
+        p: &CaptureParams,
+        n: usize,
+        pos: impl Fn(usize) -> [f32; 3] + Sync,
+        keep: impl Fn(usize) -> bool + Sync,
+    ) {
+        let (w, hgt, cells) = (p.width as usize, p.height as usize, p.dims().len());
+        self.cell.clear();
+        (0..n)
             .into_par_iter()
             .map(|i| {
+                if !keep(i) {
+                    return u32::MAX;
+                }
                 let c = pos(i);
-                p.pixel_of(c[0], c[2]).1
+                let (x, z) = p.pixel_of(c[0], c[2]);
+                z * p.width + x
             })
-            .collect();
-        self.row_start.clear();
-        self.row_start.resize(h + 1, 0);
-        for &r in &rows {
-            self.row_start[r as usize + 1] += 1;
+            .collect_into_vec(&mut self.cell);
+        let mut row_start = vec![0u32; hgt + 1];
+        for &c in &self.cell {
+            if c != u32::MAX {
+                row_start[c as usize / w + 1] += 1;
+            }
         }
-        for r in 0..h {
-            self.row_start[r + 1] += self.row_start[r];
+        for z in 0..hgt {
+            row_start[z + 1] += row_start[z];
         }
-        let mut cursor = self.row_start[..h].to_vec();
-        self.order.resize(n, 0);
-        for (i, &r) in rows.iter().enumerate() {
-            let c = &mut cursor[r as usize];
-            self.order[*c as usize] = i as u32;
-            *c += 1;
+        let kept = row_start[hgt] as usize;
+        self.order.clear();
+        self.order.resize(kept, 0);
+        let mut cursor = row_start[..hgt].to_vec();
+        for (i, &c) in self.cell.iter().enumerate() {
+            if c != u32::MAX {
+                let k = &mut cursor[c as usize / w];
+                self.order[*k as usize] = i as u32;
+                *k += 1;
+            }
         }
-    }
-
-    /// Particle indices (in bin order) whose centre row is in `[r0, r1)`.
-    fn rows(&self, r0: usize, r1: usize) -> &[u32] {
-        let h = self.row_start.len() - 1;
-        let (r0, r1) = (r0.min(h), r1.min(h));
-        &self.order[self.row_start[r0] as usize..self.row_start[r1] as usize]
-    }
-}
-
-/// Rows of reach around a band.
-#[inline]
-fn reach_rows(p: &CaptureParams, reach: f32) -> usize {
-    (reach / p.pixel_size).ceil() as usize + 1
-}
-
-/// Depth pass over binned particles: `depth` gets the minimum sphere depth, `empty` where
-/// no sphere covers the pixel centre.
-pub fn capture_depth(
-    p: &CaptureParams,
-    bins: &CaptureScratch,
-    pos: impl Fn(usize) -> [f32; 3] + Sync,
-    active: impl Fn(usize) -> bool + Sync,
-    empty: f32,
-    depth: &mut [f32],
-) {
-    let w = p.width as usize;
-    let rr = reach_rows(p, p.radius);
-    depth
-        .par_chunks_mut(BAND * w)
-        .enumerate()
-        .for_each(|(b, band)| {
-            band.fill(empty);
-            let z0 = b * BAND;
-            let z1 = z0 + band.len() / w;
-            for &i in bins.rows(z0.saturating_sub(rr), z1 + rr) {
-                let i = i as usize;
-                if !active(i) {
-                    continue;
-                }
-                let c = pos(i);
-                let Some(f) = p.footprint(c[0], c[2], p.radius) else {
-                    continue;
+        self.start.clear();
+        self.start.resize(cells + 1, 0);
+        self.start[cells] = kept as u32;
+        self.slots.clear();
+        self.slots.resize(kept, Slot::default());
+        let cam = p.camera_y;
+        let (order, cell) = (&self.order, &self.cell);
+        let mut rows = Vec::with_capacity(hgt);
+        let mut rest = &mut self.slots[..];
+        for (z, st) in self.start[..cells].chunks_mut(w).enumerate() {
+            let (a, b) = (row_start[z] as usize, row_start[z + 1] as usize);
+            let (row, tail) = rest.split_at_mut(b - a);
+            rows.push((z, st, row, &order[a..b]));
+            rest = tail;
+        }
+        rows.into_par_iter().for_each(|(z, st, row, idx)| {
+            let base = row_start[z];
+            let mut count = vec![0u32; w + 1];
+            for &i in idx {
+                count[cell[i as usize] as usize - z * w + 1] += 1;
+            }
+            for x in 0..w {
+                count[x + 1] += count[x];
+            }
+            for x in 0..w {
+                st[x] = base + count[x];
+            }
+            for &i in idx {
+                let k = &mut count[cell[i as usize] as usize - z * w];
+                let c = pos(i as usize);
+                row[*k as usize] = Slot {
+                    pos: c,
+                    g: cam - c[1],
+                    index: i,
                 };
-                let (zlo, zhi) = ((f[2] as usize).max(z0), (f[3] as usize).min(z1 - 1));
-                if zlo > zhi {
-                    continue;
-                }
-                for z in zlo..=zhi {
-                    for x in f[0]..=f[1] {
-                        let (px, pz) = p.pixel_centre(x, z as u32);
-                        if let Some(d) = sphere_depth(p.camera_y, px, pz, c, p.radius) {
-                            let o = &mut band[(z - z0) * w + x as usize];
-                            if d < *o {
-                                *o = d;
-                            }
+                *k += 1;
+            }
+            // `count[x]` is now the end of column x.
+            let mut a = 0usize;
+            for &e in &count[..w] {
+                sort_cell(&mut row[a..e as usize]);
+                a = e as usize;
+            }
+        });
+        self.live.clear();
+        self.live.extend_from_slice(&self.start[..cells]);
+    }
+
+    /// Active particles.
+    fn active_count(&self) -> usize {
+        let cells = self.live.len();
+        (0..cells)
+            .map(|c| (self.start[c + 1] - self.live[c]) as usize)
+            .sum()
+    }
+
+    /// The active slots of cell `c`.
+    #[inline]
+    fn active(&self, c: usize) -> &[Slot] {
+        &self.slots[self.live[c] as usize..self.start[c + 1] as usize]
+    }
+}
+
+/// Cells within reach of a pixel: a particle whose disc of radius `reach` covers a pixel
+/// centre has its own centre at most `⌊½ + reach/s⌋` cells away (the slack covers the
+/// rounding of `x / s`, as in [`CaptureParams::footprint`]).
+#[inline]
+fn reach_cells(p: &CaptureParams, reach: f32) -> usize {
+    (0.5 + reach / p.pixel_size + FOOTPRINT_SLACK).floor() as usize
+}
+
+/// Depth pass: `depth` gets the minimum sphere depth of the active particles, `empty` where
+/// no sphere covers the pixel centre.
+fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &mut [f32]) {
+    let (w, hgt) = (p.width as usize, p.height as usize);
+    let k = reach_cells(p, p.radius);
+    let (cam, r) = (p.camera_y, p.radius);
+    let rs = (r * r).sqrt();
+    depth.par_chunks_mut(w).enumerate().for_each(|(z, row)| {
+        let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
+        for (x, out) in row.iter_mut().enumerate() {
+            let (x0, x1) = (x.saturating_sub(k), (x + k).min(w - 1));
+            let (px, pz) = p.pixel_centre(x as u32, z as u32);
+            let mut best = empty;
+            let mut scan = |c: usize| {
+                for s in bins.active(c) {
+                    if s.g - rs >= best {
+                        break;
+                    }
+                    if let Some(d) = sphere_depth(cam, px, pz, s.pos, r) {
+                        if d < best {
+                            best = d;
                         }
                     }
                 }
+            };
+            // The own cell first: it usually holds the answer, which ends the others early.
+            scan(z * w + x);
+            for cz in z0..=z1 {
+                for cx in x0..=x1 {
+                    if (cx, cz) != (x, z) {
+                        scan(cz * w + cx);
+                    }
+                }
             }
-        });
+            *out = best;
+        }
+    });
 }
 
 /// Velocity pass: the kernel-weighted mean velocity at each fluid pixel's surface point
 /// (3 floats per pixel, 0 where no fluid).
-pub fn capture_velocity(
+fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
-    pos: impl Fn(usize) -> [f32; 3] + Sync,
     vel: impl Fn(usize) -> [f32; 3] + Sync,
-    active: impl Fn(usize) -> bool + Sync,
     depth: &[f32],
     velocity: &mut [f32],
 ) {
-    let w = p.width as usize;
-    let h = p.kernel_radius;
-    let rr = reach_rows(p, h);
-    let dmax = max_filter(p, depth, rr + 1);
+    let (w, hgt) = (p.width as usize, p.height as usize);
+    let (cam, h) = (p.camera_y, p.kernel_radius);
+    let k = reach_cells(p, h);
+    // Cell offsets whose nearest point lies at least h from the pixel centre hold no
+    // particle within h (the slack covers the rounding of `x / s`).
+    let hs = h / p.pixel_size;
+    let hh = h * h;
+    let gap = |o: usize| (o as f32 - 0.5 - FOOTPRINT_SLACK).max(0.0);
+    let far: Vec<bool> = (0..(k + 1) * (k + 1))
+        .map(|o| {
+            let (a, b) = (gap(o % (k + 1)), gap(o / (k + 1)));
+            a * a + b * b >= hs * hs * (1.0 + 1e-3)
+        })
+        .collect();
     velocity
-        .par_chunks_mut(BAND * w * 3)
+        .par_chunks_mut(3 * w)
         .enumerate()
-        .for_each(|(b, band)| {
-            band.fill(0.0);
-            let z0 = b * BAND;
-            let z1 = z0 + band.len() / (3 * w);
-            let mut wsum = vec![0.0f32; (z1 - z0) * w];
-            for &i in bins.rows(z0.saturating_sub(rr), z1 + rr) {
-                let i = i as usize;
-                if !active(i) {
+        .for_each(|(z, row)| {
+            row.fill(0.0);
+            let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
+            let mut terms: Vec<(u32, f32)> = Vec::new();
+            for x in 0..w {
+                let d = depth[z * w + x];
+                if !is_fluid(d) {
                     continue;
                 }
-                let c = pos(i);
-                // Skip a particle lying more than h below every surface pixel in reach: it
-                // has weight 0 everywhere (the result is the same without this test). The
-                // gap is formed first: at depths whose ulp exceeds h, `depth − h` rounds back
-                // to `depth` and would skip particles that do carry weight.
-                let (ox, oz) = p.pixel_of(c[0], c[2]);
-                if (p.camera_y - c[1]) - dmax[oz as usize * w + ox as usize] >= h {
-                    continue;
-                }
-                let Some(f) = p.footprint(c[0], c[2], h) else {
-                    continue;
-                };
-                let (zlo, zhi) = ((f[2] as usize).max(z0), (f[3] as usize).min(z1 - 1));
-                if zlo > zhi {
-                    continue;
-                }
-                let v = vel(i);
-                let h2 = h * h;
-                for z in zlo..=zhi {
-                    for x in f[0]..=f[1] {
-                        let (px, pz) = p.pixel_centre(x, z as u32);
-                        // Outside the kernel's disc no surface point is within h: skip the
-                        // depth read (an early out; the weight below would be 0).
-                        let (ex, ez) = (px - c[0], pz - c[2]);
-                        if ex * ex + ez * ez >= h2 {
+                let (x0, x1) = (x.saturating_sub(k), (x + k).min(w - 1));
+                let (px, pz) = p.pixel_centre(x as u32, z as u32);
+                let s = surface_point(cam, px, pz, d);
+                // A particle whose depth `g` differs from the surface's by h or more (with a
+                // margin over the rounding of g, d and the distance) has weight 0.
+                // (|g| ≤ |d| + |g − d| bounds the rounding of g where it matters.)
+                let m =
+                    h * (1.0 + 1e-3) + 8.0 * f32::EPSILON * (cam.abs() + 2.0 * d.abs() + 2.0 * h);
+                let (mut acc, mut ws) = ([0.0f32; 3], 0.0f32);
+                // Rows top to bottom; within a row, particle order: the splat's order.
+                for cz in z0..=z1 {
+                    terms.clear();
+                    for cx in x0..=x1 {
+                        if far[cz.abs_diff(z) * (k + 1) + cx.abs_diff(x)] {
                             continue;
                         }
-                        let pix = z * w + x as usize;
-                        let d = depth[pix];
-                        if !is_fluid(d) {
-                            continue;
-                        }
-                        let s = surface_point(p.camera_y, px, pz, d);
-                        let wt = velocity_weight(distance2(c, s), h);
-                        if wt > 0.0 {
-                            let l = (z - z0) * w + x as usize;
-                            band[3 * l] += wt * v[0];
-                            band[3 * l + 1] += wt * v[1];
-                            band[3 * l + 2] += wt * v[2];
-                            wsum[l] += wt;
+                        for sl in bins.active(cz * w + cx) {
+                            let g = sl.g;
+                            if g - d >= m {
+                                break;
+                            }
+                            if d - g >= m {
+                                continue;
+                            }
+                            // `1 − d²/h² > 0` needs `d² < h²`: the division only then.
+                            let d2 = distance2(sl.pos, s);
+                            if d2 < hh {
+                                let wt = velocity_weight(d2, h);
+                                if wt > 0.0 {
+                                    terms.push((sl.index, wt));
+                                }
+                            }
                         }
                     }
+                    terms.sort_unstable_by_key(|t| t.0);
+                    for &(i, wt) in &terms {
+                        let v = vel(i as usize);
+                        acc[0] += wt * v[0];
+                        acc[1] += wt * v[1];
+                        acc[2] += wt * v[2];
+                        ws += wt;
+                    }
                 }
-            }
-            for (l, &ws) in wsum.iter().enumerate() {
                 if ws > 0.0 {
                     let inv = 1.0 / ws;
-                    for k in 0..3 {
-                        band[3 * l + k] *= inv;
+                    for c in 0..3 {
+                        row[3 * x + c] = acc[c] * inv;
                     }
                 }
             }
         });
 }
 
-/// The largest fluid depth within `r` pixels (a square window, clipped) of each pixel;
-/// −∞ where the window holds no fluid. Separable: rows, then columns.
-fn max_filter(p: &CaptureParams, depth: &[f32], r: usize) -> Vec<f32> {
-    let (w, h) = (p.width as usize, p.height as usize);
-    let mut rows = vec![f32::NEG_INFINITY; w * h];
-    rows.par_chunks_mut(w).enumerate().for_each(|(z, out)| {
-        let src = &depth[z * w..(z + 1) * w];
-        for (x, o) in out.iter_mut().enumerate() {
-            let (a, b) = (x.saturating_sub(r), (x + r).min(w - 1));
-            *o = src[a..=b]
-                .iter()
-                .filter(|d| is_fluid(**d))
-                .fold(f32::NEG_INFINITY, |m, &d| m.max(d));
-        }
-    });
-    let mut out = vec![f32::NEG_INFINITY; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(z, o)| {
-        let (a, b) = (z.saturating_sub(r), (z + r).min(h - 1));
-        for zz in a..=b {
-            for (x, v) in o.iter_mut().enumerate() {
-                *v = v.max(rows[zz * w + x]);
+/// Peels the binned particles against the layer `depth`: in each cell the peeled particles
+/// move in front of `live`, the others keep their order. Returns how many were peeled.
+fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambda: f32) -> usize {
+    let w = p.width as usize;
+    let cam = p.camera_y;
+    let (start, live) = (&bins.start, &mut bins.live);
+    let mut parts = Vec::new();
+    let mut slots = &mut bins.slots[..];
+    let mut lives = &mut live[..];
+    let rows = (start.len() - 1) / w;
+    for z in 0..rows {
+        let len = (start[(z + 1) * w] - start[z * w]) as usize;
+        let (row, tail) = slots.split_at_mut(len);
+        let (lv, ltail) = lives.split_at_mut(w);
+        parts.push((z, row, lv));
+        slots = tail;
+        lives = ltail;
+    }
+    parts
+        .into_par_iter()
+        .map(|(z, row, lv)| {
+            let base = start[z * w];
+            let mut peeled = 0usize;
+            let mut keep: Vec<Slot> = Vec::new();
+            for x in 0..w {
+                let c = z * w + x;
+                let (a, e) = ((lv[x] - base) as usize, (start[c + 1] - base) as usize);
+                let d = depth[c];
+                // Stable partition of [a, e): peeled in front, kept behind in order.
+                keep.clear();
+                let mut front = a;
+                for k in a..e {
+                    let s = row[k];
+                    if peel_test(particle_depth(cam, s.pos[1], p.radius), d, lambda) {
+                        row[front] = s;
+                        front += 1;
+                    } else {
+                        keep.push(s);
+                    }
+                }
+                row[front..e].copy_from_slice(&keep);
+                peeled += front - a;
+                lv[x] = base + front as u32;
             }
-        }
-    });
-    out
+            peeled
+        })
+        .sum()
 }
 
 /// Peels (clears `active`) every active particle that [`peel_test`] peels against the
@@ -306,43 +455,34 @@ pub fn capture_frame(
     let npx = p.dims().len();
     let mut t = CaptureTimings::default();
     let clock = std::time::Instant::now();
-    scratch.bin(p, n, |i| pos[i]);
+    scratch.bin(p, n, |i| pos[i], |_| true);
     t.capture += clock.elapsed().as_secs_f64();
-    active.clear();
-    active.resize(n, true);
     let mut out = Vec::with_capacity(layers);
+    let mut particles = n;
     for l in 0..layers {
         let clock = std::time::Instant::now();
         let mut layer = LayerCapture {
             depth: vec![0.0; npx],
             velocity: vec![0.0; 3 * npx],
-            particles: active.iter().filter(|&&a| a).count(),
+            particles,
         };
-        let act = &*active;
-        capture_depth(
-            p,
-            scratch,
-            |i| pos[i],
-            |i| act[i],
-            f32::INFINITY,
-            &mut layer.depth,
-        );
-        capture_velocity(
-            p,
-            scratch,
-            |i| pos[i],
-            |i| vel[i],
-            |i| act[i],
-            &layer.depth,
-            &mut layer.velocity,
-        );
+        capture_depth(p, scratch, f32::INFINITY, &mut layer.depth);
+        capture_velocity(p, scratch, |i| vel[i], &layer.depth, &mut layer.velocity);
         t.capture += clock.elapsed().as_secs_f64();
         if l + 1 < layers {
             let clock = std::time::Instant::now();
-            peel(p, &pos[..n], &layer.depth, lambda, active);
+            particles -= peel_cells(p, scratch, &layer.depth, lambda);
             t.peel += clock.elapsed().as_secs_f64();
         }
         out.push(layer);
+    }
+    debug_assert_eq!(particles, scratch.active_count());
+    active.clear();
+    active.resize(n, true);
+    for c in 0..npx {
+        for s in &scratch.slots[scratch.start[c] as usize..scratch.live[c] as usize] {
+            active[s.index as usize] = false;
+        }
     }
     (out, t)
 }
@@ -373,11 +513,11 @@ impl Capture for CpuBackend {
                 velocities[3 * i + 2],
             ]
         };
-        let act = |i: usize| active[i] > 0.5;
+        // Only the active particles are binned: the others take part in nothing.
         let mut bins = CaptureScratch::default();
-        bins.bin(params, n, pos);
-        capture_depth(params, &bins, pos, act, EMPTY, depth);
-        capture_velocity(params, &bins, pos, vel, act, depth, velocity);
+        bins.bin(params, n, pos, |i| active[i] > 0.5);
+        capture_depth(params, &bins, EMPTY, depth);
+        capture_velocity(params, &bins, vel, depth, velocity);
         Ok(())
     }
 
