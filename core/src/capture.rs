@@ -116,7 +116,7 @@ impl CaptureParams {
     #[inline]
     pub fn pixel_of(&self, x: f32, z: f32) -> (u32, u32) {
         let c = |v: f32, n: u32| {
-            let g = libm::floorf(v / self.pixel_size);
+            let g = crate::math::floorf(v / self.pixel_size);
             if g <= 0.0 {
                 0
             } else if g >= (n - 1) as f32 {
@@ -134,7 +134,8 @@ impl CaptureParams {
     /// per-pixel test decides, so the range only has to be a superset.
     #[inline]
     pub fn footprint(&self, x: f32, z: f32, reach: f32) -> Option<[u32; 4]> {
-        let lo = |v: f32| libm::floorf((v - reach) / self.pixel_size - 0.5 - FOOTPRINT_SLACK);
+        let lo =
+            |v: f32| crate::math::floorf((v - reach) / self.pixel_size - 0.5 - FOOTPRINT_SLACK);
         let hi = |v: f32| libm::ceilf((v + reach) / self.pixel_size - 0.5 + FOOTPRINT_SLACK);
         let (x0, x1, z0, z1) = (lo(x), hi(x), lo(z), hi(z));
         let (w, h) = (self.width as f32, self.height as f32);

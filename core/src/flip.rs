@@ -127,7 +127,7 @@ impl MacGrid {
         let n = self.cells();
         let mut c = [0u32; 3];
         for a in 0..3 {
-            let g = libm::floorf(p[a] / self.dx);
+            let g = crate::math::floorf(p[a] / self.dx);
             c[a] = if g <= 0.0 {
                 0
             } else if g >= (n[a] - 1) as f32 {
@@ -175,7 +175,7 @@ pub fn stencil(grid: &MacGrid, axis: usize, p: [f32; 3]) -> Stencil {
             continue;
         }
         let g = (p[a] * inv - off).clamp(0.0, (n - 1) as f32);
-        let mut b = libm::floorf(g) as u32;
+        let mut b = crate::math::floorf(g) as u32;
         if b > n - 2 {
             b = n - 2;
         }
@@ -449,7 +449,7 @@ fn hf_axis(x: f32, l: f32, n: u32) -> (u32, f32, u32) {
         return (0, 0.0, 0);
     }
     let g = (x / l * (n - 1) as f32).clamp(0.0, (n - 1) as f32);
-    let mut b = libm::floorf(g) as u32;
+    let mut b = crate::math::floorf(g) as u32;
     if b > n - 2 {
         b = n - 2;
     }

@@ -144,3 +144,63 @@ impl Real for f64 {
 pub fn clamp01<T: Real>(v: T) -> T {
     v.clamp01_to(T::ZERO, T::ONE)
 }
+
+/// `⌊x⌋`, exactly `libm::floorf` (floor is exact, so any correct version gives the same
+/// bits) without its bit manipulation: a truncation and one compare. The cell and pixel
+/// lookups of FLIP and the capture call it for every particle.
+#[inline]
+pub fn floorf(x: f32) -> f32 {
+    // NaN, ±∞, ±0 and |x| ≥ 2²³ (already an integer) are their own floor.
+    if !(libm::fabsf(x) < 8_388_608.0) || x == 0.0 {
+        return x;
+    }
+    let t = x as i32 as f32;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+#[cfg(test)]
+mod floor_tests {
+    #[test]
+    fn floorf_is_libm_floorf_bit_for_bit() {
+        let check = |x: f32| {
+            let (a, b) = (super::floorf(x), libm::floorf(x));
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "floorf({x:e}) = {a:e}, libm {b:e}"
+            );
+        };
+        // Every 61st bit pattern (both signs, all exponents), then the neighbourhood of
+        // every integer and half-integer up to 4096, and the specials.
+        for bits in (0..=u32::MAX).step_by(61) {
+            check(f32::from_bits(bits));
+        }
+        for k in -4096i32..=4096 {
+            for v in [k as f32, k as f32 + 0.5] {
+                check(v);
+                check(f32::from_bits(v.to_bits().wrapping_add(1)));
+                check(f32::from_bits(v.to_bits().wrapping_sub(1)));
+            }
+        }
+        for v in [
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            -8_388_609.0,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            f32::MAX,
+            f32::MIN,
+        ] {
+            check(v);
+        }
+    }
+}

@@ -26,6 +26,9 @@ pub struct BenchArgs {
 pub enum BenchWhat {
     /// The paper's Table 2: the pouring scene with #D = 1…5 and λ = 1…4·d_p.
     Table2(crate::tables::TableArgs),
+    /// The whole pipeline of a 64×32×16 dam break with whitewater and #D = 4, no files:
+    /// frames per second.
+    Interactive(crate::interactive::InteractiveArgs),
     /// Growth of the analysis with pixels and #D, and of the guided filter with r (CPU).
     Growth(crate::tables::GrowthArgs),
     /// Time the guided filter.
@@ -168,6 +171,7 @@ pub fn main(a: BenchArgs) -> Result<()> {
         }) => bench_analysis(a.backend, width, height, repeat, &solver),
         Some(BenchWhat::Table2(t)) => crate::tables::table2(a.backend, &t),
         Some(BenchWhat::Growth(g)) => crate::tables::growth(&g),
+        Some(BenchWhat::Interactive(i)) => crate::interactive::main(a.backend, &i),
         None => crate::tables::table1(a.backend, &a.table),
     }
 }

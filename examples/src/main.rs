@@ -15,6 +15,7 @@ mod backend;
 mod bench;
 mod enhance;
 mod filter;
+mod interactive;
 mod outdir;
 mod presets;
 mod render;

@@ -128,6 +128,40 @@ fn bench_errors_are_one_line_and_write_nothing() {
 }
 
 #[test]
+fn interactive_reports_the_small_dam_break_and_its_fps() {
+    let out = ok(&["bench", "interactive", "--frames", "3", "--warmup", "1"]);
+    assert!(out.contains("64×32×16 cells"), "{out}");
+    assert!(out.contains("#D = 4"), "{out}");
+    // The column of 12 × 24 × 16 cells at 8 per cell, less what left the open top.
+    let fp: usize = out
+        .split("cells, ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!((30_000..=36_864).contains(&fp), "{fp}: {out}");
+    let last = out.trim().lines().last().unwrap();
+    let fps: f64 = last
+        .strip_prefix("fps=")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("last line {last}"));
+    assert!(fps.is_finite() && fps > 0.0, "{last}");
+    // Its own overrides come after the bench's: a smaller #D shows in the report.
+    let out = ok(&[
+        "bench",
+        "interactive",
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+        "--set",
+        "analysis.layers=1",
+    ]);
+    assert!(out.contains("#D = 1"), "{out}");
+    fails(&["bench", "interactive", "--frames", "0"]);
+}
+
+#[test]
 fn growth_prints_three_tables_and_writes_csv() {
     let t = tempfile::tempdir().unwrap();
     let csv = t.path().join("g.csv");
