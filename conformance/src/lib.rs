@@ -20,7 +20,9 @@ pub mod capture;
 pub mod cases;
 pub mod compare;
 pub mod particles;
-pub mod reference;
+/// The float64 oracles of the level features, the blend and the whole analysis: the
+/// `spindrift-reference` crate, which the `spindrift` binary uses too.
+pub use spindrift_reference as reference;
 pub mod seeding;
 pub mod suite;
 

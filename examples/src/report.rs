@@ -7,7 +7,7 @@
 //!    capture `run` uses; frames `start .. start + frames` are captured at every
 //!    resolution the sweep needs (4 layers at the scene's own resolution, 1 layer at the
 //!    others) and kept in memory.
-//! 2. Float64 references (`spindrift_conformance::reference::Analysis`, direct-loop guided
+//! 2. Float64 references (`spindrift_reference::Analysis`, direct-loop guided
 //!    filters, sequential sums) run the same model (same objective: class balancing and
 //!    intercept as the setting's schedule) to tight convergence: exact y step, Newton θ,
 //!    up to 50 alternations, ‖∇E‖∞ ≤ 1e-9, |Δy| ≤ 1e-9.
@@ -248,12 +248,8 @@ pub fn main(a: ErrorVsTimeArgs) -> Result<()> {
     }
     for (model, r, ys) in refs.iter_mut() {
         let rs = &res[*r];
-        let mut an = spindrift_conformance::reference::Analysis::new(
-            rs.capture.dims(),
-            rs.layers,
-            *model,
-            rs.scales,
-        );
+        let mut an =
+            spindrift_reference::Analysis::new(rs.capture.dims(), rs.layers, *model, rs.scales);
         for f in &rs.frames {
             let input: Vec<(Vec<f32>, Option<Vec<f32>>)> = f
                 .iter()
@@ -687,13 +683,7 @@ where
                 b.level_features(dims, l, &ds, Some(&vs), &ls, &mut feat)?;
                 b.download(&feat, &mut host)?;
                 tl.push(t.elapsed().as_secs_f64() * 1e3);
-                let lref = spindrift_conformance::reference::level_features(
-                    dims,
-                    l,
-                    &s64,
-                    Some(&vel64),
-                    &ls,
-                );
+                let lref = spindrift_reference::level_features(dims, l, &s64, Some(&vel64), &ls);
                 for i in 0..n {
                     if lref[4 * i + 3] > 0.0 {
                         for c in 0..3 {

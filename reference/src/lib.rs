@@ -1,7 +1,26 @@
-//! Float64 oracles the core's `reference` module does not have: level features, the blend
-//! and the whole per-frame analysis, written plainly from the formulas in `core::level` and
-//! `core::analysis` (no code shared with the backends beyond the core's generic per-pixel
-//! functions and `core::reference`). NaN marks a pixel without fluid.
+//! # spindrift-reference
+//!
+//! Float64 references that `spindrift_core::reference` does not have: level features, the
+//! blend and the whole per-frame analysis ([`Analysis`]), written plainly from the formulas
+//! in `core::level` and `core::analysis` (no code shared with the backends beyond the core's
+//! generic per-pixel functions and `core::reference`). NaN marks a pixel without fluid.
+//!
+//! Two users, neither depending on the other: `spindrift report error-vs-time` (the
+//! product) measures each solver setting against [`Analysis`], and the conformance suite
+//! (`spindrift-conformance`, which re-exports this crate as `spindrift_conformance::reference`)
+//! compares every backend with it. The product never depends on its test suite.
+//!
+//! ```
+//! use spindrift_core::{AnalysisParams, Dims, SceneScales};
+//! use spindrift_reference::Analysis;
+//!
+//! let dims = Dims::new(8, 6);
+//! let scales = SceneScales::new(0.01, 0.01, 1.0);
+//! let mut an = Analysis::new(dims, 1, AnalysisParams::default(), scales);
+//! let ys = an.frame(&[(vec![0.5f32; dims.len()], None)]);
+//! assert_eq!(ys[0].len(), dims.len());
+//! ```
+#![warn(missing_docs)]
 
 use spindrift_core::features::FeatureScales;
 use spindrift_core::image::{normalise_depth, Dims};
