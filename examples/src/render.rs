@@ -3,7 +3,7 @@
 //! the work is `spindrift_render` (a library an engine can call without files).
 
 use crate::backend::BackendChoice;
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 use glam::Vec3;
 use spindrift_cpu::flip::Solid as FlipSolid;
 use spindrift_pipeline::scene::{self, Scene};
@@ -306,12 +306,4 @@ impl RunRender {
                 .map_or("none".into(), |m| m.to_string_lossy().into_owned())
         ))
     }
-}
-
-/// Checks a scene's `[render]` section (called by the scene loader).
-pub fn check(sec: &spindrift_render::RenderSection) -> Result<()> {
-    if let Err(e) = sec.validate() {
-        bail!("render: {e}");
-    }
-    Ok(())
 }

@@ -240,6 +240,33 @@ pub enum Error {
         /// The array's shape.
         shape: Vec<usize>,
     },
+    /// A `--particles` pattern that is not a glob ([`crate::enhance::particle_files`]).
+    #[error("bad --particles pattern `{pattern}`")]
+    Pattern {
+        /// The pattern as given.
+        pattern: String,
+        /// The glob parser's error.
+        #[source]
+        source: glob::PatternError,
+    },
+    /// A `--particles` pattern that matches no file.
+    #[error("no particle files match `{pattern}`")]
+    NoFiles {
+        /// The pattern as given.
+        pattern: String,
+    },
+    /// A particle file refused by `enhance` (a non-finite value, a duplicate id, a frame
+    /// without velocities that cannot be matched to a neighbour).
+    #[error("{}: {reason}", path.display())]
+    Particles {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A particle sequence without a single particle and no domain given.
+    #[error("no frame has any particle: give the domain with --domain")]
+    NoParticles,
     /// An error in the input file `path`.
     #[error("{}", path.display())]
     InFile {

@@ -12,6 +12,9 @@
 //! * [`Enhancer`]: capture, peeling, analysis and the diffuse stage (spray, foam,
 //!   bubbles) over any particles: [`Enhancer::process`] takes a frame's positions and
 //!   velocities.
+//! * [`enhance`]: `spindrift enhance` without its command line: a folder (a glob) of PLY
+//!   or `.npy` particle files read and checked, the domain and camera inferred, every frame
+//!   through an [`Enhancer`] with what `run` writes ([`enhance::Plan`]).
 //! * Files, for those who want them: [`ply`] (fluid and diffuse PLY, read and write),
 //!   [`npy`] and [`io`] (`.npy`, atomic writes, `stats.jsonl`), [`preview`] (preview
 //!   images and heat maps).
@@ -37,6 +40,7 @@
 
 #![warn(missing_docs)]
 
+pub mod enhance;
 pub mod enhancer;
 pub mod error;
 pub mod io;
