@@ -5,7 +5,7 @@
 //!
 //! [`Plan::new`] reads and checks every file of a pattern and decides everything before
 //! the first output (the domain, the camera, the image, the bulk count);
-//! [`Plan::write_frames`] runs an [`Enhancer`] over the frames and writes what `run`
+//! [`Plan::write_frames`] runs an [`Enhancer`](crate::Enhancer) over the frames and writes what `run`
 //! writes into a folder. An engine calls both without the command line:
 //!
 //! ```no_run
