@@ -168,6 +168,8 @@ fn capture_cells_match_the_splat_on_random_scenes() {
         (3, 5_000, 0.015, 0.03, 0.031),
         (4, 12_000, 0.01, 0.0071, 0.0083),
         (5, 300, 0.05, 0.01, 0.11),
+        // The presets': d_p = 0.62·dx, three pixels per cell, h = 2·d_p (r/s = 0.93, h/s = 3.7).
+        (6, 15_000, 0.0097, 0.0052, 0.0194),
     ] {
         let p = CaptureParams::new(1.0, 0.7, 0.65, dp, s, h).unwrap();
         let (pos, vel) = slab(seed, n, 1.0, 0.7);
