@@ -102,6 +102,104 @@ fn expired_foam_is_removed_in_order_by_the_step() {
         // The survivors are the longer-lived ones, still in their order.
         let xs_left: Vec<f32> = sys.particles().iter().map(|p| p.position[0]).collect();
         assert!(xs_left.windows(2).all(|w| w[0] < w[1]));
+        // Their ids are those of the inserted particles that live longest, in order, and
+        // they are k + 1 steps old.
+        let ids: Vec<u32> = (k as u32 + 1..20).collect();
+        assert_eq!(sys.tags().ids(), &ids[..], "step {k}");
+        for a in sys.tags().ages() {
+            assert!((a - (k + 1) as f32 * dt).abs() < 1e-6, "step {k}: age {a}");
+        }
+    }
+}
+
+/// Over a seeded run with a solid: ids stay unique and in pool order (births at the back,
+/// a stable compaction), a survivor keeps its id (it moved by at most its speed times the
+/// step) and ages by the step, births get ids never used before, and the tags repeat.
+#[test]
+fn ids_and_ages_follow_the_particles() {
+    let (w, h) = (64, 32);
+    let n = (w * h) as usize;
+    let (xs, _) = lattice(Vec3::ZERO, Vec3::new(1.0, 0.15, 0.5), Vec3::ZERO);
+    let vs: Vec<Vec3> = xs
+        .iter()
+        .map(|x| Vec3::new(0.4, (x.x * 20.0).sin() * 0.3, 0.1))
+        .collect();
+    let l0 = Layer::new(
+        n,
+        0.35,
+        |i| rnd(8, i as u32, 0),
+        |i| Vec3::new(0.4, rnd(9, i as u32, 0), 0.0),
+    );
+    let cfg = DiffuseConfig {
+        seed: 5,
+        n_max: 3000,
+        seeding: SeedParams {
+            rate: 6.0,
+            speed_max: 0.0,
+            // Foam that dies within a few steps: compaction at work.
+            lifetime_scale: [1.0, 0.2, 1.0],
+            ..SeedParams::default()
+        },
+        ..DiffuseConfig::default()
+    };
+    let run = || {
+        let mut sys = DiffuseSystem::new(cfg, geometry(1.0, w, h)).unwrap();
+        let mut frames = Vec::new();
+        let mut removed = 0;
+        for k in 0..25 {
+            let dt = 0.002 + 0.001 * (k % 3) as f32;
+            let st = sys
+                .step(&StepInput {
+                    fluid_positions: &xs,
+                    fluid_velocities: &vs,
+                    layers: &[l0.view()],
+                    dt,
+                    collider: &NoSolids,
+                })
+                .unwrap();
+            removed += st.removed;
+            let t = sys.tags();
+            assert_eq!(t.len(), sys.len());
+            frames.push((dt, sys.particles().to_vec(), t.clone()));
+        }
+        assert!(
+            removed > 0,
+            "nothing died: the test would not see compaction"
+        );
+        frames
+    };
+    let frames = run();
+    assert!(frames == run(), "tags differ between two runs");
+    for w in frames.windows(2) {
+        let ((_, pa, ta), (dt, pb, tb)) = (&w[0], &w[1]);
+        assert!(
+            tb.ids().windows(2).all(|i| i[0] < i[1]),
+            "ids not increasing"
+        );
+        let before: std::collections::HashMap<u32, (usize, f32)> = ta
+            .ids()
+            .iter()
+            .zip(ta.ages())
+            .enumerate()
+            .map(|(i, (&id, &a))| (id, (i, a)))
+            .collect();
+        let mut born = 0;
+        for (j, (&id, &age)) in tb.ids().iter().zip(tb.ages()).enumerate() {
+            match before.get(&id) {
+                Some(&(i, a)) => {
+                    assert_eq!(age, a + dt, "id {id}");
+                    let v = pa[i].vel().length().max(pb[j].vel().length());
+                    let d = pa[i].pos().distance(pb[j].pos());
+                    assert!(d <= 2.0 * v * dt + 1e-6, "id {id} jumped {d}");
+                }
+                None => {
+                    assert!(id >= ta.next_id(), "id {id} reused");
+                    assert_eq!(age, *dt);
+                    born += 1;
+                }
+            }
+        }
+        assert!(tb.next_id() - ta.next_id() >= born);
     }
 }
 
@@ -340,7 +438,14 @@ fn ply_has_the_documented_layout() {
         DiffuseParticle::new(Vec3::new(0.1, 0.2, 0.3), Vec3::ZERO, 0.125, Class::Foam),
     ];
     let mut out = Vec::new();
-    write_ply(&mut out, &parts).unwrap();
+    let mut tags = DiffuseTags::default();
+    tags.born(2);
+    tags.age(0.5);
+    let opt = PlyOptions {
+        pscale: [0.1, 0.2, 0.3],
+        z_up: false,
+    };
+    write_ply(&mut out, &parts, &tags, &opt).unwrap();
     let head_end = out.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
     let head = std::str::from_utf8(&out[..head_end]).unwrap();
     assert!(head.starts_with("ply\nformat binary_little_endian 1.0\n"));
@@ -356,7 +461,10 @@ fn ply_has_the_documented_layout() {
             "property float vy",
             "property float vz",
             "property uchar class",
-            "property float lifetime"
+            "property float lifetime",
+            "property uint id",
+            "property float age",
+            "property float pscale"
         ]
     );
     let body = &out[head_end..];
@@ -368,7 +476,21 @@ fn ply_has_the_documented_layout() {
     );
     assert_eq!(body[24], 2);
     assert_eq!(f(25), 7.5);
-    assert_eq!(body[29 + 24], 1);
-    assert_eq!(f(29 + 25), 0.125);
+    let u = |o: usize| u32::from_le_bytes(body[o..o + 4].try_into().unwrap());
+    assert_eq!((u(29), f(33), f(37)), (0, 0.5, 0.3));
+    let r = PLY_VERTEX_BYTES;
+    assert_eq!(body[r + 24], 1);
+    assert_eq!(f(r + 25), 0.125);
+    assert_eq!((u(r + 29), f(r + 33), f(r + 37)), (1, 0.5, 0.2));
+    // Z-up: (x, y, z) → (x, −z, y), velocities alike; the other columns unchanged.
+    let mut zup = Vec::new();
+    write_ply(&mut zup, &parts, &tags, &PlyOptions { z_up: true, ..opt }).unwrap();
+    let body = &zup[head_end..];
+    let f = |o: usize| f32::from_le_bytes(body[o..o + 4].try_into().unwrap());
+    assert_eq!(
+        [f(0), f(4), f(8), f(12), f(16), f(20)],
+        [1.0, -3.0, 2.0, -1.0, -0.25, 0.5]
+    );
+    assert_eq!(&body[24..r], &out[head_end + 24..head_end + r]);
     assert_eq!(ply_file_name(7), "diffuse_0007.ply");
 }

@@ -28,8 +28,10 @@
 //! rounding of a class boundary.
 //!
 //! Read-backs per step: the seeding report (6 words), the class counts (3), the killed
-//! count (1; with solids the whole pool, for `collide_solid` on the host) and the count
-//! alive (1); per frame [`GpuDiffuse::read_back`] reads the living particles.
+//! count (1; with solids the whole pool, for `collide_solid` on the host), the pool before
+//! compaction (for the ids and ages of [`DiffuseTags`], kept on the host as the CPU keeps
+//! them: the same tags wherever the pool is the same) and the count alive (1); per frame
+//! [`GpuDiffuse::read_back`] reads the living particles.
 
 use crate::{WgpuBackend, WgpuBuffer, WgpuError, WgpuFluidGrid, WgpuPool};
 use spindrift_core::level::MAX_LAYERS;
@@ -37,6 +39,7 @@ use spindrift_core::particles::{
     AdvectParams, ClassCounts, ClassifyParams, Collider, DiffuseParticle, ParticleStages,
 };
 use spindrift_core::seeding::{check_layer, LayerView, ProjectedGrid, SeedContext, SeedParams};
+use spindrift_core::tags::DiffuseTags;
 use spindrift_core::traits::Backend;
 use spindrift_core::CoreError;
 use std::time::Instant;
@@ -122,6 +125,10 @@ pub struct GpuDiffuse {
     framed: bool,
     step: u32,
     host: Vec<DiffuseParticle>,
+    /// Ids and ages in pool order, as the CPU's `DiffuseSystem` keeps them.
+    tags: DiffuseTags,
+    /// The pool before compaction (read back for the tags).
+    before_compact: Vec<DiffuseParticle>,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -163,6 +170,8 @@ impl GpuDiffuse {
             framed: false,
             step: 0,
             host: Vec::new(),
+            tags: DiffuseTags::with_capacity(settings.capacity),
+            before_compact: Vec::new(),
         })
     }
 
@@ -253,7 +262,9 @@ impl GpuDiffuse {
                 y: &b.y,
             })
             .collect();
+        let before = self.pool.len();
         let rep = g.seed(&ctx, &views, &self.grid, &s.classify, &mut self.pool)?;
+        self.tags.born(self.pool.len() - before);
         (st.seeded, st.dropped_seeds, st.saturated_slots) =
             (rep.seeded, rep.dropped, rep.saturated);
         st.seeded_per_class = rep.per_class;
@@ -268,9 +279,16 @@ impl GpuDiffuse {
             None => g.advect_without_solids(&s.advect, dt, &self.samples, &mut self.pool)?,
             Some(c) => g.advect(&s.advect, dt, &self.samples, c, &mut self.pool)?,
         };
+        self.tags.age(dt);
         st.timings.advect_ms = ms(t);
 
         let t = Instant::now();
+        if !self.pool.is_empty() {
+            self.before_compact
+                .resize(self.pool.len(), DiffuseParticle::default());
+            g.download_pool(&self.pool, &mut self.before_compact)?;
+            self.tags.retain_alive(&self.before_compact);
+        }
         st.removed = g.compact(&mut self.pool)?;
         st.timings.compact_ms = ms(t);
 
@@ -300,7 +318,14 @@ impl GpuDiffuse {
         g: &WgpuBackend,
         particles: &[DiffuseParticle],
     ) -> Result<usize, WgpuError> {
-        Ok(g.append_pool(&mut self.pool, particles)?.1)
+        let (added, dropped) = g.append_pool(&mut self.pool, particles)?;
+        self.tags.born(added);
+        Ok(dropped)
+    }
+
+    /// Ids and ages of the living particles, in pool order ([`DiffuseTags`]).
+    pub fn tags(&self) -> &DiffuseTags {
+        &self.tags
     }
 
     /// Living particles on the device.

@@ -96,6 +96,8 @@ pub mod reference;
 pub mod regression;
 pub mod rng;
 pub mod seeding;
+#[cfg(feature = "alloc")]
+pub mod tags;
 pub mod traits;
 
 pub use error::{CoreError, Error, ErrorKind};

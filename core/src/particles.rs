@@ -42,6 +42,11 @@ use crate::seeding::{SeedContext, SeedLayer};
 use crate::traits::Backend;
 use glam::Vec3;
 
+/// Sprite diameters of spray, foam and bubbles, in particle diameters d_p: the renderer's
+/// default `look.diffuse_size`, and half of it times d_p is the `pscale` (radius) the
+/// diffuse PLY files carry for instancing in Blender or Houdini.
+pub const SPRITE_DIAMETER: [f32; 3] = [0.55, 1.6, 0.6];
+
 /// One diffuse particle: the record every backend stores (`#[repr(C)]`, 32 bytes, no
 /// padding, the layout of the WGSL struct of the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]

@@ -43,7 +43,8 @@
 //! `--set section.key=VALUE` takes the keys of a scene file (README, "The command line"):
 //! `analysis.*` (`layers`, default 4; `lambda`, default 3; `v_ref` and the paper's names),
 //! `capture.kernel_radius`, `diffuse.*` plus `diffuse.bulk_count`, `output.*` (`ply`,
-//! `ply_every`, `preview`, `heatmap_every`, `heatmap_frames`), `domain.gravity` and
+//! `ply_every`, `up`, `preview`, `heatmap_every`, `heatmap_frames`; `fluid_ply` is
+//! accepted and changes nothing: enhance writes no fluid files), `domain.gravity` and
 //! `domain.open` (the sides diffuse particles leave through, as in `run`).
 //! The classification's bulk count is, unless `diffuse.bulk_count` sets it, estimated from
 //! the first non-empty frame: the 95th percentile of the number of particles within the
@@ -73,7 +74,9 @@ use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, Dims, SceneScales};
 use spindrift_cpu::diffuse::{ply_file_name, Aabb, FluidGrid, ProjectedGrid, SceneGeometry};
 use spindrift_pipeline::io::{write_atomic, StatsLog};
-use spindrift_pipeline::ply::{read_particles, write_diffuse_ply, ParticleFrame};
+use spindrift_pipeline::ply::{
+    diffuse_ply_options, read_particles, write_diffuse_ply, ParticleFrame,
+};
 use spindrift_pipeline::preview::{write_frame_preview, write_heat_maps};
 use spindrift_pipeline::scene::{apply_set, DiffuseDef, OutputDef};
 use spindrift_pipeline::{DiffuseCounts, Enhancer, EnhancerConfig};
@@ -254,6 +257,9 @@ fn settings(sets: &[String]) -> Result<Settings> {
     }
     if st.render.enabled && !st.output.ply {
         bail!("render.enabled = true needs output.ply = true: enhance renders the diffuse files it wrote over the input particles, after the run");
+    }
+    if st.render.enabled && st.output.up.is_z() {
+        bail!("render.enabled = true needs output.up = \"y\": enhance renders the diffuse files it wrote over the input particles, in their axes");
     }
     Ok(st)
 }
@@ -944,9 +950,10 @@ where
         }
         let r = e.process(&pos, &vel, None)?;
         let f_idx = k as u32;
-        if let Some(sys) = e.diffuse() {
+        if let (Some(sys), Some(tags)) = (e.diffuse(), e.diffuse_tags()) {
             if o.ply && f_idx.is_multiple_of(o.ply_every) {
-                write_diffuse_ply(&out.join(ply_file_name(f_idx)), sys, offset)?;
+                let opt = diffuse_ply_options(p.settings.render.look.diffuse_size, dp, o.up);
+                write_diffuse_ply(&out.join(ply_file_name(f_idx)), sys, tags, offset, &opt)?;
             }
             if o.preview {
                 write_frame_preview(

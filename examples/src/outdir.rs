@@ -34,16 +34,23 @@ pub struct OutputArgs {
     /// (the same as `--set render.enabled=true`; `[render]` keys set the camera and size).
     #[arg(long)]
     pub render: bool,
+    /// The up axis of the PLY files: `y` (the simulation's, Houdini) or `z` (Blender:
+    /// (x, y, z) → (x, −z, y)); the same as `--set output.up="z"`.
+    #[arg(long, value_name = "AXIS", value_parser = ["y", "z"])]
+    pub up: Option<String>,
 }
 
 impl OutputArgs {
     /// The `--set` overrides these options stand for.
     pub fn sets(&self) -> Vec<String> {
+        let mut sets = Vec::new();
         if self.render {
-            vec!["render.enabled=true".into()]
-        } else {
-            Vec::new()
+            sets.push("render.enabled=true".into());
         }
+        if let Some(up) = &self.up {
+            sets.push(format!("output.up=\"{up}\""));
+        }
+        sets
     }
 
     /// Sets the memory budget of `--max-memory` for the rest of the process.

@@ -3,7 +3,8 @@
 //!
 //! Outputs, each written atomically (a temporary name renamed into place):
 //! `stats.jsonl` (one object per frame, rewritten whole after each frame), binary
-//! little-endian `fluid_NNNN.ply` (float x y z vx vy vz, uint id), `diffuse_NNNN.ply`,
+//! little-endian `fluid_NNNN.ply` (float x y z vx vy vz, uint id, float pscale; not with
+//! `output.fluid_ply = false`), `diffuse_NNNN.ply` (docs/interop.md),
 //! `preview_NNNN.png` and heat maps per layer (`depth_L{l}_NNNN.png`, `y_L{l}_NNNN.png`)
 //! for the frames `[output]` selects. The scene is validated and the solver built before
 //! the output folder is created: a bad scene writes nothing. This file is the command:
@@ -16,7 +17,7 @@ use glam::Vec3;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_cpu::diffuse::ply_file_name;
 use spindrift_pipeline::io::StatsLog;
-use spindrift_pipeline::ply::{write_diffuse_ply, write_fluid_ply};
+use spindrift_pipeline::ply::{diffuse_ply_options, write_diffuse_ply, write_fluid_ply};
 use spindrift_pipeline::preview::{write_frame_preview, write_heat_maps};
 use spindrift_pipeline::{scene, DiffuseCounts, FrameStats, Pipeline};
 use std::path::{Path, PathBuf};
@@ -222,17 +223,21 @@ where
         let f = fo.frame;
         let s = pipe.scene();
         let ply_now = s.output.ply && f.is_multiple_of(s.output.ply_every);
-        if ply_now {
+        let d_p = s.particle_diameter;
+        if ply_now && s.output.fluid_ply {
             write_fluid_ply(
                 &out_dir.join(format!("fluid_{f:04}.ply")),
                 pipe.solver().positions(),
                 pipe.solver().velocities(),
                 pipe.solver().ids(),
+                0.5 * d_p,
+                s.output.up.is_z(),
             )?;
         }
-        if let Some(sys) = pipe.diffuse() {
+        if let (Some(sys), Some(tags)) = (pipe.diffuse(), pipe.diffuse_tags()) {
             if ply_now {
-                write_diffuse_ply(&out_dir.join(ply_file_name(f)), sys, Vec3::ZERO)?;
+                let opt = diffuse_ply_options(s.render.look.diffuse_size, d_p, s.output.up);
+                write_diffuse_ply(&out_dir.join(ply_file_name(f)), sys, tags, Vec3::ZERO, &opt)?;
             }
             if s.output.preview {
                 write_frame_preview(

@@ -14,10 +14,13 @@ fn ply(path: &Path) -> (usize, usize) {
     for p in ["x", "y", "z", "vx", "vy", "vz"] {
         assert!(head.contains(&format!("property float {p}\n")), "{head}");
     }
-    assert!(
-        head.contains("property uint id\n") == head.contains("fluid particles"),
-        "{head}"
-    );
+    // The interop columns (docs/interop.md) after the others.
+    let tail = if head.contains("fluid particles") {
+        "property float vz\nproperty uint id\nproperty float pscale\nend_header\n"
+    } else {
+        "property float lifetime\nproperty uint id\nproperty float age\nproperty float pscale\nend_header\n"
+    };
+    assert!(head.ends_with(tail), "{head}");
     let n: usize = head
         .lines()
         .find_map(|l| l.strip_prefix("element vertex "))
@@ -99,14 +102,14 @@ fn run_writes_stats_ply_and_heat_maps() {
             assert!(line.get(key).is_some(), "frame {k}: no `{key}` in {line}");
         }
         // The diffuse stage runs (dam-break has [diffuse] enabled): its PLY holds exactly
-        // the particles counted in the stats, 1 uchar + 7 floats each.
+        // the particles counted in the stats, 1 uchar + 8 floats + 1 uint each.
         let diffuse: u64 = ["spray", "foam", "bubble"]
             .iter()
             .map(|c| line["diffuse"][c].as_u64().unwrap())
             .sum();
         let (nd, bytes) = ply(&out.join(format!("diffuse_{k:04}.ply")));
         assert_eq!(nd as u64, diffuse);
-        assert_eq!(bytes, 29 * nd);
+        assert_eq!(bytes, 41 * nd);
         assert!(line["dp"].as_f64().unwrap() > 0.0);
         assert_eq!(
             line["dp"], line["dpp"],
@@ -124,11 +127,11 @@ fn run_writes_stats_ply_and_heat_maps() {
         assert!((t - (k + 1) as f64 / 60.0).abs() < 1e-5, "time {t}");
         let (n, bytes) = ply(&out.join(format!("fluid_{k:04}.ply")));
         assert_eq!(n as u64, line["fluid_particles"].as_u64().unwrap());
-        assert_eq!(bytes, 28 * n);
+        assert_eq!(bytes, 32 * n);
         // The ids: in a closed tank without emitters, each frame holds 0..n once.
         let b = std::fs::read(out.join(format!("fluid_{k:04}.ply"))).unwrap();
         let mut ids: Vec<u32> = b[b.len() - bytes..]
-            .chunks_exact(28)
+            .chunks_exact(32)
             .map(|r| u32::from_le_bytes(r[24..28].try_into().unwrap()))
             .collect();
         ids.sort_unstable();
@@ -343,6 +346,34 @@ fn run_backend_wgpu_matches_cpu_or_is_refused() {
             .sum()
     };
     assert!(total(&sc[WGPU_FRAMES - 1]) >= 10, "{}", sc[WGPU_FRAMES - 1]);
+    // Ids and ages are kept beside the pool by the same rules on both backends: where a
+    // frame's pools hold the same particles, the id and age columns are equal (and at
+    // least one frame must, or this checks nothing).
+    let mut same = 0;
+    for k in 0..WGPU_FRAMES {
+        let f = format!("diffuse_{k:04}.ply");
+        let tags = |d: &Path| -> Vec<(u32, u32)> {
+            common::diffuse_records(&d.join(&f))
+                .iter()
+                .map(|v| (v.id, v.age.to_bits()))
+                .collect()
+        };
+        let (c, w) = (tags(&cpu), tags(&out));
+        for t in [&c, &w] {
+            assert!(
+                t.windows(2).all(|p| p[0].0 < p[1].0),
+                "{f}: ids not increasing"
+            );
+        }
+        if c.len() == w.len() && !c.is_empty() {
+            assert_eq!(c, w, "{f}: ids or ages differ");
+            same += 1;
+        }
+    }
+    assert!(
+        same > 0,
+        "no frame with the same particle count on both backends"
+    );
     for (a, b) in sw.iter().zip(&sc) {
         // The diffuse stage ran on the device, not on the CPU.
         assert_eq!(a["diffuse_backend"], "wgpu", "{a}");

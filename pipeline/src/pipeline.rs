@@ -216,6 +216,11 @@ where
         self.enhancer.diffuse()
     }
 
+    /// Ids and ages of [`Self::diffuse`], in the same order.
+    pub fn diffuse_tags(&self) -> Option<&spindrift_cpu::diffuse::DiffuseTags> {
+        self.enhancer.diffuse_tags()
+    }
+
     /// The solver.
     pub fn solver(&self) -> &FlipSolver {
         &self.solver

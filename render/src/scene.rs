@@ -146,7 +146,7 @@ impl Default for Look {
             smoothing_range: 3.0,
             smoothing_max_px: 24,
             thickness_blur: 1.0,
-            diffuse_size: [0.55, 1.6, 0.6],
+            diffuse_size: spindrift_core::particles::SPRITE_DIAMETER,
             diffuse_strength: [0.9, 0.35, 0.25],
             checker: true,
             wall_alpha: 0.12,

@@ -29,7 +29,9 @@
 //!     collider: &NoSolids,
 //! })?;
 //! let mut file = std::io::BufWriter::new(std::fs::File::create(ply_file_name(0)).unwrap());
-//! system.write_ply(&mut file).unwrap();
+//! system
+//!     .write_ply(&mut file, &PlyOptions::for_diameter(1.5 / 288.0))
+//!     .unwrap();
 //! # let _ = stats; Ok(()) }
 //! ```
 //! One [`DiffuseSystem::step`] runs, in order: the fluid hash ([`grid`]), seeding
@@ -54,13 +56,14 @@ pub mod pool;
 pub mod seeding;
 
 pub use grid::FluidGrid;
-pub use ply::{ply_file_name, ply_header, write_ply, PLY_VERTEX_BYTES};
+pub use ply::{ply_file_name, ply_header, to_up, write_ply, PlyOptions, PLY_VERTEX_BYTES};
 pub use pool::DiffusePool;
 pub use spindrift_core::diffuse::{Class, ClassThresholds};
 pub use spindrift_core::particles::{
     Aabb, ClassCounts, Collider, DiffuseParticle, DragModel, NoSolids, SeedReport, SphereCollider,
 };
 pub use spindrift_core::seeding::{LayerView, ProjectedGrid, SeedParams};
+pub use spindrift_core::tags::DiffuseTags;
 
 use crate::{CpuBackend, CpuError};
 use glam::Vec3;
@@ -247,6 +250,8 @@ pub struct DiffuseSystem {
     classify: ClassifyParams,
     advect: AdvectParams,
     pool: DiffusePool,
+    /// Ids and ages of the pool's particles, in pool order (for the PLY files).
+    tags: DiffuseTags,
     grid: FluidGrid,
     samples: Vec<f32>,
     scratch: classify::ClassifyScratch,
@@ -266,6 +271,7 @@ impl Clone for DiffuseSystem {
             classify: self.classify,
             advect: self.advect,
             pool: self.pool.clone(),
+            tags: self.tags.clone(),
             grid: self.grid.clone(),
             samples,
             scratch: self.scratch.clone_with_room(self.pool.capacity()),
@@ -316,6 +322,7 @@ impl DiffuseSystem {
             )
             .with_open_sides(geometry.open),
             pool: DiffusePool::with_capacity(capacity)?,
+            tags: DiffuseTags::with_capacity(capacity),
             grid: FluidGrid::new(radius)?,
             samples: Vec::new(),
             scratch: classify::ClassifyScratch::default(),
@@ -359,6 +366,7 @@ impl DiffuseSystem {
         (st.seeded, st.dropped_seeds, st.saturated_slots) =
             (rep.seeded, rep.dropped, rep.saturated);
         st.seeded_per_class = rep.per_class;
+        self.tags.born(self.pool.len() - before);
         for p in &self.pool.as_slice()[before..] {
             for (acc, x) in st.seeded_position_sum.iter_mut().zip(p.pos().to_array()) {
                 *acc += x as f64;
@@ -385,9 +393,11 @@ impl DiffuseSystem {
             input.collider,
             self.pool.as_mut_slice(),
         )?;
+        self.tags.age(input.dt);
         st.timings.advect_ms = ms(t);
 
         let t = Instant::now();
+        self.tags.retain_alive(self.pool.as_slice());
         st.removed = self.pool.compact() as u32;
         st.counts = count_classes(self.pool.as_slice());
         st.timings.compact_ms = ms(t);
@@ -433,18 +443,26 @@ impl DiffuseSystem {
     pub fn lifetimes(&self) -> impl ExactSizeIterator<Item = f32> + '_ {
         self.pool.as_slice().iter().map(|p| p.lifetime)
     }
+    /// Ids and ages of the living particles, in pool order ([`DiffuseTags`]).
+    pub fn tags(&self) -> &DiffuseTags {
+        &self.tags
+    }
     /// Writes the living particles as `diffuse_NNNN.ply` content ([`write_ply`]).
-    pub fn write_ply<W: std::io::Write>(&self, w: W) -> std::io::Result<()> {
-        write_ply(w, self.pool.as_slice())
+    pub fn write_ply<W: std::io::Write>(&self, w: W, opt: &PlyOptions) -> std::io::Result<()> {
+        write_ply(w, self.pool.as_slice(), &self.tags, opt)
     }
     /// Adds particles by hand (a custom emitter, a restart, a test), as seeds are added:
-    /// those that do not fit are dropped; returns how many were dropped.
+    /// those that do not fit are dropped; returns how many were dropped. Those added get
+    /// fresh ids and age 0.
     pub fn insert(&mut self, particles: &[DiffuseParticle]) -> usize {
-        self.pool.append(particles).1
+        let (added, dropped) = self.pool.append(particles);
+        self.tags.born(added);
+        dropped
     }
-    /// Removes every particle; the step counter is kept.
+    /// Removes every particle; the step counter and the next id are kept.
     pub fn clear(&mut self) {
         self.pool.clear();
+        self.tags.clear();
     }
     /// The step number the next step's random numbers use (0 after [`Self::new`]; each
     /// step increments it, so substeps of one frame draw different numbers).

@@ -32,19 +32,49 @@ pub fn stats(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
-/// The (position, class) of every vertex of a `diffuse_NNNN.ply` (binary, x y z vx vy vz
-/// as floats, then the class as a uchar and the lifetime as a float: 29 bytes).
-pub fn diffuse_vertices(path: &Path) -> Vec<([f32; 3], u8)> {
+/// Bytes of a `diffuse_NNNN.ply` vertex: x y z vx vy vz as floats, the class as a uchar,
+/// the lifetime as a float, then the id (uint), the age and the pscale (floats).
+pub const DIFFUSE_VERTEX: usize = 41;
+
+/// One vertex of a `diffuse_NNNN.ply`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiffuseVertex {
+    pub position: [f32; 3],
+    pub velocity: [f32; 3],
+    pub class: u8,
+    pub lifetime: f32,
+    pub id: u32,
+    pub age: f32,
+    pub pscale: f32,
+}
+
+/// Every vertex of a `diffuse_NNNN.ply` (binary, [`DIFFUSE_VERTEX`] bytes each).
+pub fn diffuse_records(path: &Path) -> Vec<DiffuseVertex> {
     let b = std::fs::read(path).unwrap();
     let end = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
-    let f = |o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+    assert_eq!((b.len() - end) % DIFFUSE_VERTEX, 0, "{path:?}");
     b[end..]
-        .chunks_exact(29)
-        .enumerate()
-        .map(|(i, _)| {
-            let o = end + 29 * i;
-            ([f(o), f(o + 4), f(o + 8)], b[o + 24])
+        .chunks_exact(DIFFUSE_VERTEX)
+        .map(|r| {
+            let f = |o: usize| f32::from_le_bytes(r[o..o + 4].try_into().unwrap());
+            DiffuseVertex {
+                position: [f(0), f(4), f(8)],
+                velocity: [f(12), f(16), f(20)],
+                class: r[24],
+                lifetime: f(25),
+                id: u32::from_le_bytes(r[29..33].try_into().unwrap()),
+                age: f(33),
+                pscale: f(37),
+            }
         })
+        .collect()
+}
+
+/// The (position, class) of every vertex of a `diffuse_NNNN.ply`.
+pub fn diffuse_vertices(path: &Path) -> Vec<([f32; 3], u8)> {
+    diffuse_records(path)
+        .into_iter()
+        .map(|v| (v.position, v.class))
         .collect()
 }
 

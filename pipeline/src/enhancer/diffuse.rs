@@ -5,7 +5,8 @@ use super::DiffuseCounts;
 use crate::Error;
 use glam::Vec3;
 use spindrift_cpu::diffuse::{
-    ClassCounts, Collider, DiffuseParticle, DiffuseSystem, LayerView, NoSolids, StepInput,
+    ClassCounts, Collider, DiffuseParticle, DiffuseSystem, DiffuseTags, LayerView, NoSolids,
+    StepInput,
 };
 
 /// One frame of the diffuse stage: the fluid the particles sample, the analysed layers they
@@ -72,6 +73,8 @@ pub trait DiffuseStage<B>: Send {
     fn frame(&mut self, backend: &B, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats, Error>;
     /// The living particles after the last frame, in pool order.
     fn particles(&self) -> &[DiffuseParticle];
+    /// Ids and ages of [`Self::particles`], in the same order.
+    fn tags(&self) -> &DiffuseTags;
     /// `"cpu"` or `"wgpu"` (written to `stats.jsonl` as `diffuse_backend`).
     fn backend_name(&self) -> &'static str;
 }
@@ -107,6 +110,9 @@ impl<B> DiffuseStage<B> for DiffuseSystem {
     }
     fn particles(&self) -> &[DiffuseParticle] {
         DiffuseSystem::particles(self)
+    }
+    fn tags(&self) -> &DiffuseTags {
+        DiffuseSystem::tags(self)
     }
     fn backend_name(&self) -> &'static str {
         "cpu"
@@ -174,6 +180,9 @@ impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
     }
     fn particles(&self) -> &[DiffuseParticle] {
         self.sys.particles()
+    }
+    fn tags(&self) -> &DiffuseTags {
+        self.sys.tags()
     }
     fn backend_name(&self) -> &'static str {
         "wgpu"

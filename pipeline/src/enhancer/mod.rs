@@ -47,7 +47,7 @@ use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, SceneScales};
 use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
-    Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, LayerView, SceneGeometry,
+    Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, DiffuseTags, LayerView, SceneGeometry,
 };
 use std::time::Instant;
 
@@ -204,6 +204,11 @@ where
     /// diffuse stage is off).
     pub fn diffuse(&self) -> Option<&[DiffuseParticle]> {
         self.diffuse.as_ref().map(|d| d.particles())
+    }
+
+    /// Ids and ages of [`Self::diffuse`], in the same order (None when the stage is off).
+    pub fn diffuse_tags(&self) -> Option<&DiffuseTags> {
+        self.diffuse.as_ref().map(|d| d.tags())
     }
 
     /// Where the diffuse stage runs: `"cpu"`, `"wgpu"` (None when it is off).

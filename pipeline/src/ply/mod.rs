@@ -28,7 +28,7 @@ pub use parse::{parse_ply, PlyError};
 use crate::io::{read_npy, write_atomic, NpyArray};
 use crate::Error;
 use glam::Vec3;
-use spindrift_cpu::diffuse::DiffuseParticle;
+use spindrift_cpu::diffuse::{to_up, DiffuseParticle, DiffuseTags, PlyOptions};
 use std::io::Write;
 use std::path::Path;
 
@@ -105,39 +105,63 @@ pub fn frame_from_npy(a: &NpyArray) -> Result<ParticleFrame, Error> {
     })
 }
 
+/// The options of the diffuse PLY files: `pscale` the sprite radius the renderer draws
+/// (half of `look.diffuse_size`, in particle diameters `d_p`) and the up axis of
+/// `output.up`.
+pub fn diffuse_ply_options(diffuse_size: [f32; 3], d_p: f32, up: crate::scene::Up) -> PlyOptions {
+    PlyOptions {
+        pscale: diffuse_size.map(|s| 0.5 * s * d_p),
+        z_up: up.is_z(),
+    }
+}
+
+/// Bytes of one vertex of `fluid_NNNN.ply`.
+pub const FLUID_VERTEX_BYTES: usize = 32;
+
 /// Writes the fluid particles as binary little-endian PLY (float x y z vx vy vz, uint id:
-/// the particle's stable id, the same in every frame), `fluid_NNNN.ply` of `run`.
+/// the particle's stable id, the same in every frame, float pscale: the particle radius
+/// `pscale`), `fluid_NNNN.ply` of `run`; `z_up` maps the axes as [`PlyOptions::z_up`].
 pub fn write_fluid_ply(
     path: &Path,
     pos: &[[f32; 3]],
     vel: &[[f32; 3]],
     ids: &[u32],
+    pscale: f32,
+    z_up: bool,
 ) -> Result<(), Error> {
     write_atomic(path, |f| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
         write!(
             w,
-            "ply\nformat binary_little_endian 1.0\ncomment spindrift fluid particles\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float vx\nproperty float vy\nproperty float vz\nproperty uint id\nend_header\n",
+            "ply\nformat binary_little_endian 1.0\ncomment spindrift fluid particles\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float vx\nproperty float vy\nproperty float vz\nproperty uint id\nproperty float pscale\nend_header\n",
             pos.len()
         )?;
         for ((p, v), id) in pos.iter().zip(vel).zip(ids) {
-            for c in p.iter().chain(v) {
+            for c in to_up(*p, z_up).iter().chain(&to_up(*v, z_up)) {
                 w.write_all(&c.to_le_bytes())?;
             }
             w.write_all(&id.to_le_bytes())?;
+            w.write_all(&pscale.to_le_bytes())?;
         }
         w.flush()?;
         Ok(())
     })
 }
 
-/// Writes the living diffuse particles `sys` as `diffuse_NNNN.ply` content, moved by
-/// `offset` (the capture frame's origin in the caller's world; zero for `run`).
-pub fn write_diffuse_ply(path: &Path, sys: &[DiffuseParticle], offset: Vec3) -> Result<(), Error> {
+/// Writes the living diffuse particles `sys` (with their `tags`) as `diffuse_NNNN.ply`
+/// content, moved by `offset` (the capture frame's origin in the caller's world; zero for
+/// `run`), with the `pscale` and axes of `opt`.
+pub fn write_diffuse_ply(
+    path: &Path,
+    sys: &[DiffuseParticle],
+    tags: &DiffuseTags,
+    offset: Vec3,
+    opt: &PlyOptions,
+) -> Result<(), Error> {
     write_atomic(path, |file| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         if offset == Vec3::ZERO {
-            spindrift_cpu::diffuse::write_ply(&mut w, sys)?;
+            spindrift_cpu::diffuse::write_ply(&mut w, sys, tags, opt)?;
         } else {
             let moved: Vec<DiffuseParticle> = sys
                 .iter()
@@ -146,7 +170,7 @@ pub fn write_diffuse_ply(path: &Path, sys: &[DiffuseParticle], offset: Vec3) -> 
                     ..*p
                 })
                 .collect();
-            spindrift_cpu::diffuse::write_ply(&mut w, &moved)?;
+            spindrift_cpu::diffuse::write_ply(&mut w, &moved, tags, opt)?;
         }
         w.flush()?;
         Ok(())

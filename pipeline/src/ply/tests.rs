@@ -159,3 +159,46 @@ fn npy_shapes() {
         assert!(frame_from_npy(&a).is_err(), "{shape:?}");
     }
 }
+
+/// The files `run` writes read back through the reader `enhance` uses: ids, positions and
+/// velocities, y-up and z-up ((x, y, z) → (x, −z, y)), the interop columns skipped.
+#[test]
+fn written_fluid_and_diffuse_files_read_back_with_ids_and_up_z() {
+    let t = tempfile::tempdir().unwrap();
+    let (pos, vel) = ([[1.0, 2.0, 3.0], [0.5, 0.25, -4.0]], [[0.1, 0.2, 0.3]; 2]);
+    for z_up in [false, true] {
+        let path = t.path().join(format!("fluid_{z_up}.ply"));
+        write_fluid_ply(&path, &pos, &vel, &[7, 3], 0.01, z_up).unwrap();
+        let b = std::fs::read(&path).unwrap();
+        assert_eq!(
+            b.len() - b.windows(11).position(|w| w == b"end_header\n").unwrap() - 11,
+            2 * FLUID_VERTEX_BYTES
+        );
+        let f = read_particles(&path).unwrap();
+        assert_eq!(f.ids, Some(vec![7, 3]));
+        if z_up {
+            assert_eq!(f.positions, vec![[1.0, -3.0, 2.0], [0.5, 4.0, 0.25]]);
+            assert_eq!(f.velocities, Some(vec![[0.1, -0.3, 0.2]; 2]));
+        } else {
+            assert_eq!(f.positions, pos.to_vec());
+            assert_eq!(f.velocities, Some(vel.to_vec()));
+        }
+    }
+    let p = spindrift_cpu::diffuse::DiffuseParticle::new(
+        Vec3::new(1.0, 2.0, 3.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        2.0,
+        spindrift_cpu::diffuse::Class::Foam,
+    );
+    let mut tags = DiffuseTags::default();
+    tags.born(3);
+    let path = t.path().join("diffuse.ply");
+    let opt = diffuse_ply_options([0.5, 1.0, 2.0], 0.02, crate::scene::Up::Z);
+    assert_eq!((opt.pscale, opt.z_up), ([0.005, 0.01, 0.02], true));
+    write_diffuse_ply(&path, &[p; 3], &tags, Vec3::new(1.0, 0.0, 0.0), &opt).unwrap();
+    let f = read_particles(&path).unwrap();
+    // Moved by the offset, then z-up.
+    assert_eq!(f.positions, vec![[2.0, -3.0, 2.0]; 3]);
+    assert_eq!(f.velocities, Some(vec![[0.0, 0.0, 1.0]; 3]));
+    assert_eq!(f.ids, Some(vec![0, 1, 2]));
+}

@@ -30,7 +30,8 @@
 //!   [√(g·d_p)], and any analysis parameter by the paper's name (`eps`, `r`, `mu`,
 //!   `alpha1`, `alpha2`, `omega1`, `omega2`, `solver`, …: `AnalysisParams::KEYS`).
 //! * `[diffuse]` `enabled` [true].
-//! * `[output]` `ply` [true], `ply_every` [1], `heatmap_every` [30, 0 = never],
+//! * `[output]` `ply` [true], `fluid_ply` [true; false: whitewater only], `up` ["y";
+//!   "z" for Blender], `ply_every` [1], `heatmap_every` [30, 0 = never],
 //!   `heatmap_frames` [[]].
 //! * `[render]` `enabled` [false], `eye`, `target`, `fov`, `width`, `height`, `mesh`,
 //!   `pov`, `movie`, `every`, `[render.look]` (`spindrift_render::config`).
@@ -46,7 +47,7 @@ mod validate;
 
 pub use keys::{apply_set, open_sides};
 pub use presets::{preset, PRESETS};
-pub use sections::{DiffuseDef, OutputDef};
+pub use sections::{DiffuseDef, OutputDef, Up};
 pub use validate::{analysis_keys, check_render, AnalysisKeys};
 
 use crate::Error;

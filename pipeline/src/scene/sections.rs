@@ -271,12 +271,35 @@ impl Default for DiffuseDef {
     }
 }
 
+/// `output.up`: the axis that points up in the PLY files.
+#[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Up {
+    /// The simulation's own axes (y up; Houdini, Maya).
+    #[default]
+    Y,
+    /// Z up (Blender): `(x, y, z)` → `(x, −z, y)` for positions and velocities, a rotation
+    /// by +90° about x (right-handed to right-handed).
+    Z,
+}
+
+impl Up {
+    /// True for [`Up::Z`].
+    pub fn is_z(self) -> bool {
+        self == Up::Z
+    }
+}
+
 /// `[output]`: what `spindrift run` writes.
 #[derive(Deserialize, Debug, Clone, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputDef {
-    /// Write `fluid_NNNN.ply`.
+    /// Write the PLY files (`fluid_NNNN.ply`, `diffuse_NNNN.ply`).
     pub ply: bool,
+    /// Write `fluid_NNNN.ply` too (false: whitewater only, the diffuse files alone).
+    pub fluid_ply: bool,
+    /// The up axis of the PLY files (`"y"`, `"z"`).
+    pub up: Up,
     /// Every how many frames a PLY is written.
     pub ply_every: u32,
     /// Heat maps every this many frames (0: never).
@@ -290,6 +313,8 @@ impl Default for OutputDef {
     fn default() -> Self {
         Self {
             ply: true,
+            fluid_ply: true,
+            up: Up::Y,
             ply_every: 1,
             heatmap_every: 30,
             heatmap_frames: Vec::new(),

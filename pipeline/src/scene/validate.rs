@@ -370,6 +370,12 @@ pub(super) fn from_table(table: toml::Table, default_name: &str) -> Result<Scene
     if f.render.enabled && !f.output.ply {
         return Err(Error::Conflict("render.enabled = true needs output.ply = true: run renders the fluid and diffuse files it wrote, after the simulation".into()));
     }
+    if f.render.enabled && !f.output.fluid_ply {
+        return Err(Error::Conflict("render.enabled = true needs output.fluid_ply = true: run renders the fluid and diffuse files it wrote, after the simulation".into()));
+    }
+    if f.render.enabled && f.output.up.is_z() {
+        return Err(Error::Conflict("render.enabled = true needs output.up = \"y\": the renderer reads the files run wrote in the simulation's y-up axes".into()));
+    }
     Ok(Scene {
         name: f.name.unwrap_or_else(|| default_name.to_string()),
         flip,
