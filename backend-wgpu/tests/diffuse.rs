@@ -182,6 +182,13 @@ fn driver_is_the_chain_of_stage_calls() {
         let got = sys.read_back(g).unwrap().to_vec();
         assert_eq!(words(&got), words(&host), "frame {k}");
         assert_eq!(words(sys.particles()), words(&host));
+        // The tags beside the pool: one per particle, ids in birth order, ages at most
+        // the time run.
+        let t = sys.tags();
+        assert_eq!(t.len(), host.len());
+        assert!(t.ids().windows(2).all(|w| w[0] < w[1]), "frame {k}");
+        let run = step as f32 * DT;
+        assert!(t.ages().iter().all(|&a| a > 0.0 && a <= run * 1.0001), "frame {k}");
         alive = alive.max(host.len());
     }
     assert!(alive > 0, "the scene must seed");
