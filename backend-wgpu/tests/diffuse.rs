@@ -188,7 +188,10 @@ fn driver_is_the_chain_of_stage_calls() {
         assert_eq!(t.len(), host.len());
         assert!(t.ids().windows(2).all(|w| w[0] < w[1]), "frame {k}");
         let run = step as f32 * DT;
-        assert!(t.ages().iter().all(|&a| a > 0.0 && a <= run * 1.0001), "frame {k}");
+        assert!(
+            t.ages().iter().all(|&a| a > 0.0 && a <= run * 1.0001),
+            "frame {k}"
+        );
         alive = alive.max(host.len());
     }
     assert!(alive > 0, "the scene must seed");
