@@ -4,7 +4,7 @@
 use super::input::{differences, load};
 use super::Plan;
 use crate::io::{write_atomic, StatsLog};
-use crate::ply::{write_diffuse_ply, ParticleFrame};
+use crate::ply::{diffuse_ply_options, write_diffuse_ply, ParticleFrame};
 use crate::preview::{write_frame_preview, write_heat_maps};
 use crate::{DiffuseCounts, Enhancer, Error};
 use glam::Vec3;
@@ -118,9 +118,10 @@ impl Plan {
             }
             let r = e.process(&pos, &vel, None)?;
             let f_idx = k as u32;
-            if let Some(sys) = e.diffuse() {
+            if let (Some(sys), Some(tags)) = (e.diffuse(), e.diffuse_tags()) {
                 if o.ply && f_idx.is_multiple_of(o.ply_every) {
-                    write_diffuse_ply(&out.join(ply_file_name(f_idx)), sys, offset)?;
+                    let opt = diffuse_ply_options(self.settings.render.look.diffuse_size, dp, o.up);
+                    write_diffuse_ply(&out.join(ply_file_name(f_idx)), sys, tags, offset, &opt)?;
                 }
                 if o.preview {
                     write_frame_preview(

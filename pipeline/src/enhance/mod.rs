@@ -65,8 +65,9 @@
 //! diameter, docs/DESIGN.md §7). [`EnhanceOptions::sets`] (`--set section.key=VALUE`) takes
 //! the keys of a scene file ([`Settings`]): `analysis.*` (`layers`, default 4; `lambda`,
 //! default 3; `v_ref` and the paper's names), `capture.kernel_radius`, `diffuse.*` plus
-//! `diffuse.bulk_count`, `output.*` (`ply`, `ply_every`, `preview`, `heatmap_every`,
-//! `heatmap_frames`), `domain.gravity` and `domain.open` (the sides diffuse particles leave
+//! `diffuse.bulk_count`, `output.*` (`ply`, `ply_every`, `up`, `preview`, `heatmap_every`,
+//! `heatmap_frames`; `fluid_ply` is accepted and changes nothing: enhance writes no fluid
+//! files), `domain.gravity` and `domain.open` (the sides diffuse particles leave
 //! through, as in `run`). The classification's bulk count is, unless `diffuse.bulk_count`
 //! sets it, estimated from the first non-empty frame: the 95th percentile of the number of
 //! particles within the classification radius (3·d_p) of each particle (a sample of up to

@@ -114,6 +114,9 @@ impl Settings {
         if st.render.enabled && !st.output.ply {
             return Err(Error::Conflict("render.enabled = true needs output.ply = true: enhance renders the diffuse files it wrote over the input particles, after the run".into()));
         }
+        if st.render.enabled && st.output.up.is_z() {
+            return Err(Error::Conflict("render.enabled = true needs output.up = \"y\": enhance renders the diffuse files it wrote over the input particles, in their axes".into()));
+        }
         Ok(st)
     }
 
