@@ -1,6 +1,8 @@
 //! The diffuse-particle stages on the GPU: `spindrift_core::particles::ParticleStages` for
 //! [`WgpuBackend`] (twin of `backend-cpu/src/diffuse/`, `shaders/classify.wgsl`,
 //! `shaders/advect.wgsl` and `shaders/scan.wgsl`).
+//! (Over 600 lines: the pipelines of all five particle stages live here until each stage
+//! file owns its own, issue 13 item 3.)
 //!
 //! * **Binning** (`bin_fluid`): a counting sort of the fluid particles over a
 //!   [`HashGridSpec`] covering the domain with cells a hair above the radius (points outside
