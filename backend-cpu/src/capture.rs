@@ -200,6 +200,10 @@ impl CaptureScratch {
         });
         self.live.clear();
         self.live.extend_from_slice(&self.start[..cells]);
+        // The sort's index arrays are not needed past this point: 8 bytes a particle less
+        // at the frame's peak.
+        self.cell = Vec::new();
+        self.order = Vec::new();
     }
 
     /// Active particles.
