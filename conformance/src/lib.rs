@@ -268,9 +268,12 @@ pub fn wgpu_or_skip() -> Option<&'static spindrift_wgpu::WgpuBackend> {
     .as_ref()
 }
 
-/// Instantiates the `<stage>_matches_reference` tests for a backend. `$backend` is an
-/// expression of type `Option<&B>` (`None` skips), `$cpu` an `Option<&CpuBackend>` to
-/// compare with as well.
+/// Instantiates the `<stage>_matches_reference` tests for a backend: every image stage,
+/// capture and peeling, the whole analysis, and the particle stages (classify, advect,
+/// compact; the pool's seeding against the CPU's). `$backend` is an expression of type
+/// `Option<&B>` (`None` skips), `$cpu` an `Option<&CpuBackend>` to compare with as well.
+/// The seeding decisions stay a test per backend (`seeding::seeding_cpu`,
+/// `seeding::seeding_wgpu`): the CPU's are host functions, not a trait method.
 #[macro_export]
 macro_rules! conformance_tests {
     ($backend:expr, $cpu:expr) => {
@@ -327,6 +330,36 @@ macro_rules! conformance_tests {
             let _serial = $crate::serial();
             let Some(b) = $backend else { return };
             $crate::check($crate::suite::analysis(b, $cpu));
+        }
+        #[test]
+        fn classify_matches_reference() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            $crate::check($crate::particles::classification(b, $cpu));
+        }
+        #[test]
+        fn advect_matches_reference() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            $crate::check($crate::particles::advection(b, $cpu));
+        }
+        #[test]
+        fn compact_matches_reference() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            $crate::check($crate::particles::compaction(b));
+        }
+        /// The whole seeding into the pool against the CPU's (on the CPU: against a second
+        /// run of itself, so the pool's order is deterministic).
+        #[test]
+        fn seed_pool_matches_cpu() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            let cpu = match $cpu {
+                Some(c) => c,
+                None => $crate::cpu(),
+            };
+            $crate::check($crate::particles::seeding_pool(b, cpu));
         }
     };
 }

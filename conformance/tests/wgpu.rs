@@ -32,48 +32,6 @@ fn seeding_matches_reference() {
     spindrift_conformance::check(spindrift_conformance::seeding::seeding_wgpu(g));
 }
 
-#[test]
-fn classify_matches_reference() {
-    let _serial = spindrift_conformance::serial();
-    let Some(g) = spindrift_conformance::wgpu_or_skip() else {
-        return;
-    };
-    let cpu = spindrift_conformance::cpu();
-    spindrift_conformance::check(spindrift_conformance::particles::classification(
-        g,
-        Some(cpu),
-    ));
-}
-
-#[test]
-fn advect_matches_reference() {
-    let _serial = spindrift_conformance::serial();
-    let Some(g) = spindrift_conformance::wgpu_or_skip() else {
-        return;
-    };
-    let cpu = spindrift_conformance::cpu();
-    spindrift_conformance::check(spindrift_conformance::particles::advection(g, Some(cpu)));
-}
-
-#[test]
-fn compact_matches_reference() {
-    let _serial = spindrift_conformance::serial();
-    let Some(g) = spindrift_conformance::wgpu_or_skip() else {
-        return;
-    };
-    spindrift_conformance::check(spindrift_conformance::particles::compaction(g));
-}
-
-#[test]
-fn seed_pool_matches_cpu() {
-    let _serial = spindrift_conformance::serial();
-    let Some(g) = spindrift_conformance::wgpu_or_skip() else {
-        return;
-    };
-    let cpu = spindrift_conformance::cpu();
-    spindrift_conformance::check(spindrift_conformance::particles::seeding_pool(g, cpu));
-}
-
 /// The one-pass no-solid advection gives the trait path's records (with `NoSolids`) bit
 /// for bit, and the same killed count.
 #[test]
