@@ -242,3 +242,70 @@ fn whitewater_only_writes_no_fluid_and_refuses_render() {
         assert!(!out.exists());
     }
 }
+
+#[test]
+fn enhance_up_z_maps_its_diffuse_files_and_refuses_render() {
+    let t = tempfile::tempdir().unwrap();
+    let src = t.path().join("src");
+    run(&src, &["--set", "diffuse.enabled=false"]);
+    let pattern = format!("{}/fluid_*.ply", src.to_str().unwrap());
+    // The reduced grid's d_p: 0.62·dx at 8 per cell, dx = 1.5/24.
+    let dp = format!(
+        "{}",
+        (6.0 / std::f64::consts::PI * (1.5f64 / 24.0).powi(3) / 8.0).cbrt()
+    );
+    let enhance = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "enhance",
+            "--particles",
+            &pattern,
+            "--particle-diameter",
+            &dp,
+            "--output",
+            out.to_str().unwrap(),
+        ];
+        for s in [
+            "analysis.mu=1",
+            "diffuse.speed_max=0",
+            "diffuse.y_min=0",
+            "diffuse.rate=10",
+            "output.preview=false",
+            "output.heatmap_every=0",
+        ] {
+            a.extend(["--set", s]);
+        }
+        a.extend(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let (y, z) = (t.path().join("y"), t.path().join("z"));
+    let args = enhance(&y, &[]);
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let args = enhance(&z, &["--up", "z"]);
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let map = |v: [f32; 3]| [v[0], -v[2], v[1]];
+    let mut n = 0;
+    for k in 0..FRAMES {
+        let f = format!("diffuse_{k:04}.ply");
+        let (a, b) = (diffuse_records(&y.join(&f)), diffuse_records(&z.join(&f)));
+        assert_eq!(a.len(), b.len(), "{f}");
+        for (p, q) in a.iter().zip(&b) {
+            let want = DiffuseVertex {
+                position: map(p.position),
+                velocity: map(p.velocity),
+                ..*p
+            };
+            assert_eq!(*q, want);
+            n += 1;
+        }
+    }
+    assert!(n > 0, "enhance made no diffuse particle to compare");
+    // Rendering needs y-up files: one line, nothing written.
+    let out = t.path().join("refused");
+    let args = enhance(&out, &["--up", "z", "--render"]);
+    let o = spindrift(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("output.up"), "{err}");
+    assert!(!out.exists());
+}
