@@ -55,6 +55,28 @@ fn fluid_records(path: &Path) -> Vec<([f32; 6], u32, f32)> {
         .collect()
 }
 
+/// The z-up mapping of `--up z`: (x, y, z) → (x, −z, y).
+fn up_z(v: [f32; 3]) -> [f32; 3] {
+    [v[0], -v[2], v[1]]
+}
+
+/// Asserts that frame `k`'s `diffuse_NNNN.ply` in `z` is the one in `y` with positions and
+/// velocities mapped by [`up_z`] and every other column equal; returns its record count.
+fn assert_diffuse_mapped(y: &Path, z: &Path, k: usize) -> usize {
+    let f = format!("diffuse_{k:04}.ply");
+    let (a, b) = (diffuse_records(&y.join(&f)), diffuse_records(&z.join(&f)));
+    assert_eq!(a.len(), b.len(), "{f}");
+    for (p, q) in a.iter().zip(&b) {
+        let want = DiffuseVertex {
+            position: up_z(p.position),
+            velocity: up_z(p.velocity),
+            ..*p
+        };
+        assert_eq!(*q, want, "{f}");
+    }
+    a.len()
+}
+
 fn norm(v: [f32; 3]) -> f32 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
@@ -172,23 +194,10 @@ fn up_z_maps_y_up_to_z_up_and_changes_nothing_else() {
     let (y, z) = (t.path().join("y"), t.path().join("z"));
     run(&y, &[]);
     run(&z, &["--up", "z"]);
-    let map = |v: [f32; 3]| [v[0], -v[2], v[1]];
+    let map = up_z;
     let mut n = 0;
     for k in 0..FRAMES {
-        let (a, b) = (
-            diffuse_records(&y.join(format!("diffuse_{k:04}.ply"))),
-            diffuse_records(&z.join(format!("diffuse_{k:04}.ply"))),
-        );
-        assert_eq!(a.len(), b.len());
-        for (p, q) in a.iter().zip(&b) {
-            let want = DiffuseVertex {
-                position: map(p.position),
-                velocity: map(p.velocity),
-                ..*p
-            };
-            assert_eq!(*q, want);
-            n += 1;
-        }
+        n += assert_diffuse_mapped(&y, &z, k);
         let (a, b) = (
             fluid_records(&y.join(format!("fluid_{k:04}.ply"))),
             fluid_records(&z.join(format!("fluid_{k:04}.ply"))),
@@ -282,22 +291,7 @@ fn enhance_up_z_maps_its_diffuse_files_and_refuses_render() {
     ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
     let args = enhance(&z, &["--up", "z"]);
     ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    let map = |v: [f32; 3]| [v[0], -v[2], v[1]];
-    let mut n = 0;
-    for k in 0..FRAMES {
-        let f = format!("diffuse_{k:04}.ply");
-        let (a, b) = (diffuse_records(&y.join(&f)), diffuse_records(&z.join(&f)));
-        assert_eq!(a.len(), b.len(), "{f}");
-        for (p, q) in a.iter().zip(&b) {
-            let want = DiffuseVertex {
-                position: map(p.position),
-                velocity: map(p.velocity),
-                ..*p
-            };
-            assert_eq!(*q, want);
-            n += 1;
-        }
-    }
+    let n: usize = (0..FRAMES).map(|k| assert_diffuse_mapped(&y, &z, k)).sum();
     assert!(n > 0, "enhance made no diffuse particle to compare");
     // Rendering needs y-up files: one line, nothing written.
     let out = t.path().join("refused");
