@@ -23,14 +23,15 @@
 //!
 //! ## Peeling
 //! [`peel_test`] against the layer at the particle's own pixel, which is its cell's pixel.
-//! [`capture_frame`] runs the whole sequence of `#D` layers; [`peel`] is the same test over
-//! a flat list of particles.
+//! [`Capture::capture_frame`] on [`CpuBackend`] runs the whole sequence of `#D` layers over
+//! one binning (what the pipeline calls); [`capture_frame`] is its host twin over slices;
+//! [`peel`] is the peel test over a flat list of particles.
 
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
 use spindrift_core::capture::{
-    check_capture_buffers, distance2, particle_depth, peel_test, sphere_depth, surface_point,
-    velocity_weight, Capture, CaptureParams, FOOTPRINT_SLACK,
+    check_capture_buffers, check_frame_buffers, distance2, particle_depth, peel_test, sphere_depth,
+    surface_point, velocity_weight, Capture, CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::{is_fluid, EMPTY};
 
@@ -61,16 +62,24 @@ impl LayerCapture {
     }
 }
 
-/// A particle in its cell: centre, depth `g = camera_y − y` and index.
+/// A particle in its cell: centre and index (16 bytes; its depth `g = camera_y − y` is
+/// recomputed where needed, the same rounding every time).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Slot {
     pos: [f32; 3],
-    g: f32,
     index: u32,
 }
 
+impl Slot {
+    /// The depth of the centre below the camera, `camera_y − y`.
+    #[inline]
+    fn g(&self, cam: f32) -> f32 {
+        cam - self.pos[1]
+    }
+}
+
 /// Scratch of the capture: the particles binned into cells (reused across the layers of a
-/// frame and across frames).
+/// frame).
 #[derive(Clone, Debug, Default)]
 pub struct CaptureScratch {
     slots: Vec<Slot>,
@@ -78,16 +87,14 @@ pub struct CaptureScratch {
     start: Vec<u32>,
     /// `live[c]..start[c + 1]`: the active slots of cell `c`.
     live: Vec<u32>,
-    cell: Vec<u32>,
-    order: Vec<u32>,
 }
 
 /// Cell order: top first; NaN last (it never hits, never carries weight and is peeled only
 /// where a pixel has no fluid, which peels the whole cell).
 #[inline]
-fn depth_key(s: &Slot) -> u32 {
-    let b = s.g.to_bits();
-    if s.g.is_nan() {
+fn depth_key(g: f32) -> u32 {
+    let b = g.to_bits();
+    if g.is_nan() {
         u32::MAX
     } else if b >> 31 == 1 {
         !b
@@ -96,13 +103,14 @@ fn depth_key(s: &Slot) -> u32 {
     }
 }
 
-/// Sorts a cell by [`depth_key`]: an insertion sort, as cells hold a handful of particles.
-fn sort_cell(cell: &mut [Slot]) {
+/// Sorts a cell by [`depth_key`]: an insertion sort (stable), as cells hold a handful of
+/// particles.
+fn sort_cell(cell: &mut [Slot], cam: f32) {
     for i in 1..cell.len() {
         let x = cell[i];
-        let kx = depth_key(&x);
+        let kx = depth_key(x.g(cam));
         let mut j = i;
-        while j > 0 && depth_key(&cell[j - 1]) > kx {
+        while j > 0 && depth_key(cell[j - 1].g(cam)) > kx {
             cell[j] = cell[j - 1];
             j -= 1;
         }
@@ -112,8 +120,9 @@ fn sort_cell(cell: &mut [Slot]) {
 
 impl CaptureScratch {
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
-    /// depth; all of them active. A stable counting sort by row (serial, on indices), then
-    /// each row in parallel: a stable counting sort by column, the slots, the cell sorts.
+    /// depth; all of them active. A stable counting sort by row (serial, the slots written
+    /// in index order), then each row in parallel: a stable counting sort by column, the
+    /// cell sorts. No per-particle array beside the slots.
     fn bin(
         &mut self,
         p: &CaptureParams,
@@ -122,58 +131,51 @@ impl CaptureScratch {
         keep: impl Fn(usize) -> bool + Sync,
     ) {
         let (w, hgt, cells) = (p.width as usize, p.height as usize, p.dims().len());
-        self.cell.clear();
-        (0..n)
-            .into_par_iter()
-            .map(|i| {
-                if !keep(i) {
-                    return u32::MAX;
-                }
-                let c = pos(i);
-                let (x, z) = p.pixel_of(c[0], c[2]);
-                z * p.width + x
-            })
-            .collect_into_vec(&mut self.cell);
+        let cell_of = |c: [f32; 3]| {
+            let (x, z) = p.pixel_of(c[0], c[2]);
+            (z * p.width + x) as usize
+        };
         let mut row_start = vec![0u32; hgt + 1];
-        for &c in &self.cell {
-            if c != u32::MAX {
-                row_start[c as usize / w + 1] += 1;
+        for i in 0..n {
+            if keep(i) {
+                row_start[cell_of(pos(i)) / w + 1] += 1;
             }
         }
         for z in 0..hgt {
             row_start[z + 1] += row_start[z];
         }
         let kept = row_start[hgt] as usize;
-        self.order.clear();
-        self.order.resize(kept, 0);
+        self.slots.clear();
+        self.slots.resize(kept, Slot::default());
         let mut cursor = row_start[..hgt].to_vec();
-        for (i, &c) in self.cell.iter().enumerate() {
-            if c != u32::MAX {
-                let k = &mut cursor[c as usize / w];
-                self.order[*k as usize] = i as u32;
+        for i in 0..n {
+            if keep(i) {
+                let c = pos(i);
+                let k = &mut cursor[cell_of(c) / w];
+                self.slots[*k as usize] = Slot {
+                    pos: c,
+                    index: i as u32,
+                };
                 *k += 1;
             }
         }
         self.start.clear();
         self.start.resize(cells + 1, 0);
         self.start[cells] = kept as u32;
-        self.slots.clear();
-        self.slots.resize(kept, Slot::default());
         let cam = p.camera_y;
-        let (order, cell) = (&self.order, &self.cell);
         let mut rows = Vec::with_capacity(hgt);
         let mut rest = &mut self.slots[..];
         for (z, st) in self.start[..cells].chunks_mut(w).enumerate() {
             let (a, b) = (row_start[z] as usize, row_start[z + 1] as usize);
             let (row, tail) = rest.split_at_mut(b - a);
-            rows.push((z, st, row, &order[a..b]));
+            rows.push((z, st, row));
             rest = tail;
         }
-        rows.into_par_iter().for_each(|(z, st, row, idx)| {
+        rows.into_par_iter().for_each(|(z, st, row)| {
             let base = row_start[z];
             let mut count = vec![0u32; w + 1];
-            for &i in idx {
-                count[cell[i as usize] as usize - z * w + 1] += 1;
+            for s in row.iter() {
+                count[cell_of(s.pos) - z * w + 1] += 1;
             }
             for x in 0..w {
                 count[x + 1] += count[x];
@@ -181,29 +183,21 @@ impl CaptureScratch {
             for x in 0..w {
                 st[x] = base + count[x];
             }
-            for &i in idx {
-                let k = &mut count[cell[i as usize] as usize - z * w];
-                let c = pos(i as usize);
-                row[*k as usize] = Slot {
-                    pos: c,
-                    g: cam - c[1],
-                    index: i,
-                };
+            let by_index = row.to_vec();
+            for s in by_index {
+                let k = &mut count[cell_of(s.pos) - z * w];
+                row[*k as usize] = s;
                 *k += 1;
             }
             // `count[x]` is now the end of column x.
             let mut a = 0usize;
             for &e in &count[..w] {
-                sort_cell(&mut row[a..e as usize]);
+                sort_cell(&mut row[a..e as usize], cam);
                 a = e as usize;
             }
         });
         self.live.clear();
         self.live.extend_from_slice(&self.start[..cells]);
-        // The sort's index arrays are not needed past this point: 8 bytes a particle less
-        // at the frame's peak.
-        self.cell = Vec::new();
-        self.order = Vec::new();
     }
 
     /// Active particles.
@@ -212,6 +206,15 @@ impl CaptureScratch {
         (0..cells)
             .map(|c| (self.start[c + 1] - self.live[c]) as usize)
             .sum()
+    }
+
+    /// Calls `f` with the index of every binned particle that has been peeled.
+    fn for_each_peeled(&self, mut f: impl FnMut(usize)) {
+        for c in 0..self.live.len() {
+            for s in &self.slots[self.start[c] as usize..self.live[c] as usize] {
+                f(s.index as usize);
+            }
+        }
     }
 
     /// The active slots of cell `c`.
@@ -244,7 +247,7 @@ fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &m
             let mut best = empty;
             let mut scan = |c: usize| {
                 for s in bins.active(c) {
-                    if s.g - rs >= best {
+                    if s.g(cam) - rs >= best {
                         break;
                     }
                     if let Some(d) = sphere_depth(cam, px, pz, s.pos, r) {
@@ -320,7 +323,7 @@ fn capture_velocity(
                             continue;
                         }
                         for sl in bins.active(cz * w + cx) {
-                            let g = sl.g;
+                            let g = sl.g(cam);
                             if g - d >= m {
                                 break;
                             }
@@ -446,6 +449,8 @@ pub struct CaptureTimings {
 /// Captures `layers` (#D) depth layers of the particles: layer 0 from all of them, layer
 /// i + 1 after peeling the particles within `lambda` (world units) below layer i. `#D = 1`
 /// peels nothing. `active` is resized and left holding the flags after the last peel.
+/// The host twin of [`Capture::capture_frame`] on [`CpuBackend`] (the same loop, with
+/// `f32::INFINITY` for "no fluid" and the capture and peel times apart).
 pub fn capture_frame(
     p: &CaptureParams,
     pos: &[[f32; 3]],
@@ -461,34 +466,66 @@ pub fn capture_frame(
     let clock = std::time::Instant::now();
     scratch.bin(p, n, |i| pos[i], |_| true);
     t.capture += clock.elapsed().as_secs_f64();
-    let mut out = Vec::with_capacity(layers);
-    let mut particles = n;
-    for l in 0..layers {
-        let clock = std::time::Instant::now();
-        let mut layer = LayerCapture {
+    let mut out: Vec<LayerCapture> = (0..layers)
+        .map(|_| LayerCapture {
             depth: vec![0.0; npx],
             velocity: vec![0.0; 3 * npx],
-            particles,
-        };
-        capture_depth(p, scratch, f32::INFINITY, &mut layer.depth);
-        capture_velocity(p, scratch, |i| vel[i], &layer.depth, &mut layer.velocity);
-        t.capture += clock.elapsed().as_secs_f64();
-        if l + 1 < layers {
-            let clock = std::time::Instant::now();
-            particles -= peel_cells(p, scratch, &layer.depth, lambda);
-            t.peel += clock.elapsed().as_secs_f64();
-        }
-        out.push(layer);
+            particles: 0,
+        })
+        .collect();
+    let mut peeled = vec![0usize; layers];
+    let views = out
+        .iter_mut()
+        .map(|l| (&mut l.depth[..], &mut l.velocity[..]));
+    capture_layers(
+        p,
+        scratch,
+        |i| vel[i],
+        f32::INFINITY,
+        lambda,
+        views,
+        &mut peeled,
+        &mut t,
+    );
+    let mut particles = n;
+    for (layer, k) in out.iter_mut().zip(&peeled) {
+        layer.particles = particles;
+        particles -= k;
     }
     debug_assert_eq!(particles, scratch.active_count());
     active.clear();
     active.resize(n, true);
-    for c in 0..npx {
-        for s in &scratch.slots[scratch.start[c] as usize..scratch.live[c] as usize] {
-            active[s.index as usize] = false;
+    scratch.for_each_peeled(|i| active[i] = false);
+    (out, t)
+}
+
+/// The layers of a frame from binned particles: depth and velocity of each layer (`empty`
+/// where no fluid), then the peel against it but after the last; `peeled[l]` the number
+/// peeled after layer `l`. Adds the times of the passes to `t`.
+#[allow(clippy::too_many_arguments)]
+fn capture_layers<'a>(
+    p: &CaptureParams,
+    bins: &mut CaptureScratch,
+    vel: impl Fn(usize) -> [f32; 3] + Sync,
+    empty: f32,
+    lambda: f32,
+    layers: impl ExactSizeIterator<Item = (&'a mut [f32], &'a mut [f32])>,
+    peeled: &mut [usize],
+    t: &mut CaptureTimings,
+) {
+    let last = layers.len().saturating_sub(1);
+    for (l, ((depth, velocity), k)) in layers.zip(peeled.iter_mut()).enumerate() {
+        let clock = std::time::Instant::now();
+        capture_depth(p, bins, empty, depth);
+        capture_velocity(p, bins, &vel, depth, velocity);
+        t.capture += clock.elapsed().as_secs_f64();
+        *k = 0;
+        if l < last {
+            let clock = std::time::Instant::now();
+            *k = peel_cells(p, bins, depth, lambda);
+            t.peel += clock.elapsed().as_secs_f64();
         }
     }
-    (out, t)
 }
 
 impl Capture for CpuBackend {
@@ -552,5 +589,52 @@ impl Capture for CpuBackend {
             *a = if f { 1.0 } else { 0.0 };
         }
         Ok(k)
+    }
+
+    fn capture_frame(
+        &self,
+        params: &CaptureParams,
+        positions: &Vec<f32>,
+        velocities: &Vec<f32>,
+        lambda: f32,
+        active: &mut Vec<f32>,
+        depths: &mut [Vec<f32>],
+        velocity: &mut [Vec<f32>],
+        peeled: &mut [usize],
+    ) -> Result<(), CpuError> {
+        check_frame_buffers(depths.len(), velocity.len(), peeled.len())?;
+        let px = params.dims().len();
+        let lens = |d: usize, v: usize| {
+            let (p, q) = (positions.len(), velocities.len());
+            check_capture_buffers(params, p, q, active.len(), d, v)
+        };
+        let n = lens(px, 3 * px)?;
+        for (d, v) in depths.iter().zip(velocity.iter()) {
+            lens(d.len(), v.len())?;
+        }
+        if depths.is_empty() {
+            return Ok(());
+        }
+        let pos = |i: usize| [positions[3 * i], positions[3 * i + 1], positions[3 * i + 2]];
+        let vel = |i: usize| {
+            [
+                velocities[3 * i],
+                velocities[3 * i + 1],
+                velocities[3 * i + 2],
+            ]
+        };
+        // Binned once for the frame, the active particles only; the cells' lists are
+        // freed when the frame ends.
+        let mut bins = CaptureScratch::default();
+        let flags = &*active;
+        bins.bin(params, n, pos, |i| flags[i] > 0.5);
+        let views = depths
+            .iter_mut()
+            .zip(velocity.iter_mut())
+            .map(|(d, v)| (&mut d[..], &mut v[..]));
+        let mut t = CaptureTimings::default();
+        capture_layers(params, &mut bins, vel, EMPTY, lambda, views, peeled, &mut t);
+        bins.for_each_peeled(|i| active[i] = 0.0);
+        Ok(())
     }
 }

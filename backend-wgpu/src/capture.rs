@@ -311,9 +311,10 @@ impl WgpuBackend {
     /// [`Capture::peel`](spindrift_core::capture::Capture::peel) calls does (the same bits):
     /// layer 0 from `active`, layer i + 1 after peeling with λ = `lambda` against layer i.
     /// `active` is left holding the flags after the last peel (#D − 1 peels). One read-back
-    /// at the end: the number peeled after each layer but the last.
+    /// at the end: the number peeled after each layer but the last. What
+    /// [`Capture::capture_frame`](spindrift_core::capture::Capture::capture_frame) runs.
     #[allow(clippy::too_many_arguments)]
-    pub fn capture_frame(
+    pub(crate) fn capture_layers(
         &self,
         params: &CaptureParams,
         positions: &WgpuBuffer,

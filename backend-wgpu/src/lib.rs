@@ -52,7 +52,7 @@
 //! [`Capture`] is an atomic splat per particle (depth by `atomicMin` of an order-preserving
 //! key, bit-identical to the CPU on lavapipe; velocity by exact fixed-point sums, order-free
 //! and deterministic): see `src/capture.rs` for the passes and the error bound.
-//! [`WgpuBackend::capture_frame`] chains the #D layers and peels of a frame in one
+//! Its [`Capture::capture_frame`] chains the #D layers and peels of a frame in one
 //! submission with one read-back (the peel counts).
 //!
 //! ## Seeding
@@ -281,5 +281,27 @@ impl Capture for WgpuBackend {
         active: &mut WgpuBuffer,
     ) -> Result<usize, WgpuError> {
         self.peel_layer(params, positions, depth, lambda, active)
+    }
+
+    fn capture_frame(
+        &self,
+        params: &CaptureParams,
+        positions: &WgpuBuffer,
+        velocities: &WgpuBuffer,
+        lambda: f32,
+        active: &mut WgpuBuffer,
+        depths: &mut [WgpuBuffer],
+        velocity: &mut [WgpuBuffer],
+        peeled: &mut [usize],
+    ) -> Result<(), WgpuError> {
+        spindrift_core::capture::check_frame_buffers(depths.len(), velocity.len(), peeled.len())?;
+        let k = self.capture_layers(
+            params, positions, velocities, lambda, active, depths, velocity,
+        )?;
+        peeled.fill(0);
+        for (a, b) in peeled.iter_mut().zip(k) {
+            *a = b;
+        }
+        Ok(())
     }
 }

@@ -593,6 +593,14 @@ impl ParticleStages for WgpuBackend {
         pool.len
     }
 
+    fn append_pool(
+        &self,
+        pool: &mut WgpuPool,
+        particles: &[DiffuseParticle],
+    ) -> Result<(usize, usize), WgpuError> {
+        WgpuBackend::append_pool(self, pool, particles)
+    }
+
     fn download_pool(&self, pool: &WgpuPool, dst: &mut [DiffuseParticle]) -> Result<(), WgpuError> {
         check_len("download_pool", pool.len, dst.len())?;
         let words = self.read_pool_words(pool, pool.len)?;
@@ -831,6 +839,9 @@ impl ParticleStages for WgpuBackend {
         solid: &dyn Collider,
         pool: &mut WgpuPool,
     ) -> Result<u32, WgpuError> {
+        if solid.is_empty() {
+            return self.advect_without_solids(params, dt, samples, pool);
+        }
         Self::check_advect(pool, dt, samples)?;
         let n = pool.len;
         if n == 0 {

@@ -320,9 +320,10 @@ fn capture_frame_is_the_chain_of_trait_calls_in_one_submission() {
     let mut act = up(&vec![1.0; n]);
     let mut ds: Vec<_> = (0..layers).map(|_| g.alloc(px).unwrap()).collect();
     let mut vs: Vec<_> = (0..layers).map(|_| g.alloc(3 * px).unwrap()).collect();
-    let k = g
-        .capture_frame(&p, &pb, &vb, lambda, &mut act, &mut ds, &mut vs)
+    let mut k = vec![usize::MAX; layers];
+    g.capture_frame(&p, &pb, &vb, lambda, &mut act, &mut ds, &mut vs, &mut k)
         .unwrap();
+    want_k.push(0);
     assert_eq!(k, want_k);
     assert!(want_k.iter().all(|&k| k > 0), "{want_k:?}");
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -338,7 +339,16 @@ fn capture_frame_is_the_chain_of_trait_calls_in_one_submission() {
     assert_eq!(a, want_a);
     // Mismatched layer counts are a typed error.
     let e = g
-        .capture_frame(&p, &pb, &vb, lambda, &mut act, &mut ds, &mut vs[..2])
+        .capture_frame(
+            &p,
+            &pb,
+            &vb,
+            lambda,
+            &mut act,
+            &mut ds,
+            &mut vs[..2],
+            &mut k,
+        )
         .unwrap_err();
     assert_eq!(spindrift_core::Error::kind(&e), ErrorKind::Shape);
 }

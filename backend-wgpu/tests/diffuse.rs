@@ -176,7 +176,7 @@ fn driver_is_the_chain_of_stage_calls() {
             step += 1;
         }
         assert_eq!(sys.step_index(), step);
-        assert_eq!(sys.len(), g.pool_len(&pool));
+        assert_eq!(sys.len(g), g.pool_len(&pool));
         let mut host = vec![DiffuseParticle::default(); g.pool_len(&pool)];
         g.download_pool(&pool, &mut host).unwrap();
         let got = sys.read_back(g).unwrap().to_vec();
@@ -219,7 +219,7 @@ fn one_pass_advection_is_the_host_collider_path_without_solids() {
         let pa = words(a.read_back(g).unwrap());
         assert_eq!(pa, words(b.read_back(g).unwrap()), "frame {k}");
     }
-    assert!(!a.is_empty());
+    assert!(!a.is_empty(g));
     // The walls bound every particle.
     let dom = settings().advect.domain;
     for p in a.particles() {
@@ -258,5 +258,5 @@ fn misuse_is_a_typed_error() {
     };
     let cap = sys.capacity();
     assert_eq!(sys.insert(g, &vec![p; cap + 3]).unwrap(), 3);
-    assert_eq!(sys.len(), cap);
+    assert_eq!(sys.len(g), cap);
 }

@@ -291,7 +291,7 @@ fn seed_timing(
     Ok(())
 }
 
-/// A frame's capture of 4 layers: `WgpuBackend::capture_frame` (one submission) against the
+/// A frame's capture of 4 layers: `Capture::capture_frame` on the GPU (one submission) against the
 /// CPU's `capture_frame`, same cloud as the per-layer rows.
 #[cfg(feature = "wgpu")]
 fn frame_timing(
@@ -312,8 +312,8 @@ fn frame_timing(
         n,
         || {
             g.copy(&ones, &mut act)?;
-            g.capture_frame(&cp, &pos, &vel, 2.0 * s, &mut act, &mut ds, &mut vs)
-                .map(|_| ())
+            let mut k = [0; 4];
+            g.capture_frame(&cp, &pos, &vel, 2.0 * s, &mut act, &mut ds, &mut vs, &mut k)
         },
         &|| g.wait(),
     )?;

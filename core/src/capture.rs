@@ -215,7 +215,8 @@ pub fn peel_test(particle_depth: f32, layer_depth: f32, lambda: f32) -> bool {
 /// Map [`sphere_depth`] (a min-reduction per pixel), [`velocity_weight`] (a weighted mean
 /// per pixel, summed in an order the backend documents) and [`peel_test`] (per particle)
 /// over the buffers; never loop over every particle for every pixel. The CPU backend
-/// splats each particle into the pixels of its [`CaptureParams::footprint`].
+/// bins the particles by pixel and gathers from the cells each pixel can reach.
+/// [`Capture::capture_frame`] has a default; override it only to go faster.
 pub trait Capture: Backend {
     /// Captures one layer from the active particles: `depth` (one float per pixel) and
     /// `velocity` (three per pixel).
@@ -240,6 +241,52 @@ pub trait Capture: Backend {
         lambda: f32,
         active: &mut Self::Buffer,
     ) -> Result<usize, Self::Error>;
+
+    /// Captures one frame of `depths.len()` layers (#D): layer 0 from the particles flagged
+    /// in `active`, layer i + 1 after [`Self::peel`] with `lambda` against layer i.
+    /// `peeled[i]` gets the number peeled after layer i (0 for the last layer); `active` is
+    /// left holding the flags after the last peel. `depths`, `velocity` and `peeled` have
+    /// one entry per layer ([`check_frame_buffers`]).
+    ///
+    /// This is what a pipeline calls. The default chains [`Self::capture_layer`] and
+    /// [`Self::peel`]; a backend overrides it only with a route that gives the same bits
+    /// (the CPU bins the particles once per frame, the GPU records the frame in one
+    /// submission).
+    #[allow(clippy::too_many_arguments)]
+    fn capture_frame(
+        &self,
+        params: &CaptureParams,
+        positions: &Self::Buffer,
+        velocities: &Self::Buffer,
+        lambda: f32,
+        active: &mut Self::Buffer,
+        depths: &mut [Self::Buffer],
+        velocity: &mut [Self::Buffer],
+        peeled: &mut [usize],
+    ) -> Result<(), Self::Error> {
+        check_frame_buffers(depths.len(), velocity.len(), peeled.len())?;
+        let layers = depths.len();
+        for (l, (d, v)) in depths.iter_mut().zip(velocity.iter_mut()).enumerate() {
+            self.capture_layer(params, positions, velocities, active, d, v)?;
+            peeled[l] = if l + 1 < layers {
+                self.peel(params, positions, d, lambda, active)?
+            } else {
+                0
+            };
+        }
+        Ok(())
+    }
+}
+
+/// Checks that a frame's layer lists ([`Capture::capture_frame`]) have one entry per layer:
+/// `depths` depth buffers, as many velocity buffers and peel counts.
+pub fn check_frame_buffers(
+    depths: usize,
+    velocities: usize,
+    peeled: usize,
+) -> Result<(), CoreError> {
+    check_len("velocity layers", depths, velocities)?;
+    check_len("peel counts", depths, peeled)
 }
 
 /// Checks the buffer lengths of a capture call: `n` particles, the image of `params`.

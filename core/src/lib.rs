@@ -80,6 +80,8 @@ extern crate std;
 pub mod analysis;
 pub mod capture;
 pub mod diffuse;
+#[cfg(feature = "alloc")]
+pub mod diffuse_system;
 pub mod error;
 pub mod features;
 pub mod flip;

@@ -578,6 +578,11 @@ pub trait Collider: Sync {
     fn velocity(&self, _p: Vec3) -> Vec3 {
         Vec3::ZERO
     }
+    /// True for a collider without any solid ([`NoSolids`]): a backend may then skip the
+    /// solid pass of [`ParticleStages::advect`] (false by default).
+    fn is_empty(&self) -> bool {
+        false
+    }
 }
 
 /// No solids: every point is outside.
@@ -592,6 +597,9 @@ impl Collider for NoSolids {
     #[inline]
     fn normal(&self, _p: Vec3) -> Vec3 {
         Vec3::Y
+    }
+    fn is_empty(&self) -> bool {
+        true
     }
 }
 
@@ -704,6 +712,18 @@ pub trait ParticleStages: Backend {
         pool: &Self::Pool,
         dst: &mut [DiffuseParticle],
     ) -> Result<(), Self::Error>;
+    /// Appends particles by hand (a custom emitter, a restart), as seeds are appended:
+    /// what does not fit is dropped. Returns `(added, dropped)`.
+    fn append_pool(
+        &self,
+        pool: &mut Self::Pool,
+        particles: &[DiffuseParticle],
+    ) -> Result<(usize, usize), Self::Error>;
+    /// The pool's particles when it lives in host memory (the CPU's), for the driver's
+    /// bookkeeping without a download; `None` (the default) for a device pool.
+    fn host_pool<'a>(&self, _pool: &'a Self::Pool) -> Option<&'a [DiffuseParticle]> {
+        None
+    }
     /// An empty spatial hash for searches of `radius` (world units) among fluid particles
     /// in (about) `domain`; the backend picks the cell layout ([`HashGridSpec`]).
     fn alloc_fluid_grid(&self, domain: &Aabb, radius: f32) -> Result<Self::FluidGrid, Self::Error>;

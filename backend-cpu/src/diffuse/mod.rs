@@ -67,14 +67,16 @@ pub use spindrift_core::particles::{
 pub use spindrift_core::seeding::{LayerView, ProjectedGrid, SeedParams};
 pub use spindrift_core::tags::DiffuseTags;
 
+pub use spindrift_core::diffuse_system::{DiffuseSettings, DiffuseTimings, StepStats};
+
 use crate::{CpuBackend, CpuError};
 use glam::Vec3;
+use spindrift_core::diffuse_system::DiffuseSystem as CoreSystem;
 use spindrift_core::error::check_len;
 use spindrift_core::level::MAX_LAYERS;
 use spindrift_core::particles::{AdvectParams, ClassifyParams, ParticleStages};
 use spindrift_core::seeding::{time_scale, SeedContext, SeedLayer};
 use spindrift_core::CoreError;
-use std::time::Instant;
 
 /// The controls of the diffuse system, in scene units (defaults in parentheses).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -199,281 +201,169 @@ pub struct StepInput<'a> {
     pub collider: &'a dyn Collider,
 }
 
-/// Milliseconds per stage of one step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct DiffuseTimings {
-    /// Binning the fluid particles.
-    pub bin_ms: f64,
-    /// Seeding.
-    pub seed_ms: f64,
-    /// Classification (and the fluid velocity at each particle).
-    pub classify_ms: f64,
-    /// Advection and collisions.
-    pub advect_ms: f64,
-    /// Compaction.
-    pub compact_ms: f64,
-    /// The whole step: the `dp` column of Table 1 / `stats.jsonl`.
-    pub total_ms: f64,
-}
-
-/// What one step did.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StepStats {
-    /// The step number the random numbers used.
-    pub step: u32,
-    /// Seeds written into the pool.
-    pub seeded: u32,
-    /// Seeds written per class at birth.
-    pub seeded_per_class: ClassCounts,
-    /// Sum of the seeds' birth positions (world units; divide by `seeded` for their
-    /// centroid).
-    pub seeded_position_sum: [f64; 3],
-    /// Seeds dropped because the pool was full (`dropped_seeds`).
-    pub dropped_seeds: u32,
-    /// Candidate slots whose probability reached 1 (dt too long for the rate).
-    pub saturated_slots: u32,
-    /// Particles removed by compaction (`t_life ≤ 0`, including `invalid`).
-    pub removed: u32,
-    /// Particles killed for non-finite state.
-    pub invalid: u32,
-    /// Living particles per class after the step (`diffuse` of `stats.jsonl`), by the
-    /// class they were advected with.
-    pub counts: ClassCounts,
-    /// Stage timings.
-    pub timings: DiffuseTimings,
-}
-
-/// The diffuse system of one scene: pool, fluid hash and the step counter.
-#[derive(Debug)]
+/// The diffuse system of one scene on the CPU: the one driver of
+/// `spindrift_core::diffuse_system` over [`CpuBackend`], with the scene's configuration
+/// and host views of the pool (no read-back: the pool is host memory).
+#[derive(Clone, Debug)]
 pub struct DiffuseSystem {
     config: DiffuseConfig,
     geometry: SceneGeometry,
     tau: f32,
-    classify: ClassifyParams,
-    advect: AdvectParams,
-    pool: DiffusePool,
-    /// Ids and ages of the pool's particles, in pool order (for the PLY files).
-    tags: DiffuseTags,
-    grid: FluidGrid,
-    samples: Vec<f32>,
-    scratch: classify::ClassifyScratch,
-    step: u32,
+    inner: CoreSystem<CpuBackend>,
 }
 
-impl Clone for DiffuseSystem {
-    /// A copy that keeps the buffers' room for a full pool, as the original has after its
-    /// steps (a derived clone would reallocate them in the copy's next step).
-    fn clone(&self) -> Self {
-        let mut samples = Vec::with_capacity(4 * self.pool.capacity());
-        samples.extend_from_slice(&self.samples);
-        Self {
-            config: self.config,
-            geometry: self.geometry,
-            tau: self.tau,
-            classify: self.classify,
-            advect: self.advect,
-            pool: self.pool.clone(),
-            tags: self.tags.clone(),
-            grid: self.grid.clone(),
-            samples,
-            scratch: self.scratch.clone_with_room(self.pool.capacity()),
-            step: self.step,
-        }
-    }
-}
-
-fn ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
-}
-
-impl DiffuseSystem {
-    /// A system with a pool of `n_seed·n_node + n_max` particles (paper §6.4).
-    pub fn new(config: DiffuseConfig, geometry: SceneGeometry) -> Result<Self, CpuError> {
-        config.validate()?;
+impl DiffuseConfig {
+    /// The world-unit settings of the driver for a scene: the classification radius and
+    /// thresholds, the force laws and walls, and the pool capacity `n_seed·n_node + n_max`
+    /// (paper §6.4).
+    pub fn settings(&self, geometry: &SceneGeometry) -> Result<DiffuseSettings, CpuError> {
+        self.validate()?;
         geometry.domain.validate()?;
         geometry.grid.validate()?;
         let d_p = geometry.particle_diameter;
         if !(d_p.is_finite() && d_p > 0.0) {
             return Err(invalid("particle_diameter", d_p));
         }
-        let g = config.gravity.length();
-        let tau = time_scale(d_p, g);
-        let radius = config.classify_radius * d_p;
-        let capacity = (config.seeding.n_seed as usize)
+        let tau = time_scale(d_p, self.gravity.length());
+        let radius = self.classify_radius * d_p;
+        let capacity = (self.seeding.n_seed as usize)
             .checked_mul(geometry.grid.dims.len())
-            .and_then(|c| c.checked_add(config.n_max))
+            .and_then(|c| c.checked_add(self.n_max))
             .ok_or(CoreError::Capacity {
                 what: "diffuse particle pool",
                 capacity: usize::MAX,
             })?;
+        Ok(DiffuseSettings {
+            seed: self.seed,
+            seeding: self.seeding,
+            grid: geometry.grid,
+            particle_diameter: d_p,
+            classify: ClassifyParams {
+                radius,
+                thresholds: self.thresholds,
+            },
+            advect: AdvectParams::new(
+                self.gravity,
+                self.k_b,
+                self.drag,
+                tau,
+                geometry.domain,
+                self.restitution,
+            )
+            .with_open_sides(geometry.open),
+            capacity,
+        })
+    }
+}
+
+impl DiffuseSystem {
+    /// A system with a pool of `n_seed·n_node + n_max` particles (paper §6.4).
+    pub fn new(config: DiffuseConfig, geometry: SceneGeometry) -> Result<Self, CpuError> {
+        let settings = config.settings(&geometry)?;
+        let tau = time_scale(geometry.particle_diameter, config.gravity.length());
         Ok(Self {
             config,
             geometry,
             tau,
-            classify: ClassifyParams {
-                radius,
-                thresholds: config.thresholds,
-            },
-            advect: AdvectParams::new(
-                config.gravity,
-                config.k_b,
-                config.drag,
-                tau,
-                geometry.domain,
-                config.restitution,
-            )
-            .with_open_sides(geometry.open),
-            pool: DiffusePool::with_capacity(capacity)?,
-            tags: DiffuseTags::with_capacity(capacity),
-            grid: FluidGrid::new(radius)?,
-            samples: Vec::new(),
-            scratch: classify::ClassifyScratch::default(),
-            step: 0,
+            inner: CoreSystem::new(&CpuBackend::new(), settings)?,
         })
     }
 
-    /// One step: bin the fluid, seed, classify, advect, compact.
+    /// One step: bin the fluid, seed, classify, advect, compact (the driver's `set_frame`
+    /// and `step`; the fluid and the layers are copied into the driver's buffers).
     pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepStats, CpuError> {
-        let t_all = Instant::now();
         let (xs, vs) = (input.fluid_positions, input.fluid_velocities);
         check_len("fluid velocities", xs.len(), vs.len())?;
-        let ctx = SeedContext::new(
-            &self.config.seeding,
-            &self.geometry.grid,
-            self.geometry.particle_diameter,
-            self.config.gravity.length(),
-            self.config.seed,
-            self.step,
-            input.dt,
-        )?;
-        seeding::check_layers(&ctx, input.layers)?;
-        let mut st = StepStats {
-            step: self.step,
-            ..StepStats::default()
-        };
-
-        let t = Instant::now();
-        self.grid.build(xs.len(), |i| xs[i], |i| vs[i])?;
-        st.timings.bin_ms = ms(t);
-
-        let t = Instant::now();
-        let before = self.pool.len();
-        let rep = seeding::seed_nodes(
-            &ctx,
+        let cpu = CpuBackend::new();
+        self.inner.set_frame(
+            &cpu,
+            bytemuck::cast_slice(xs),
+            bytemuck::cast_slice(vs),
             input.layers,
-            &self.grid,
-            &self.classify,
-            &mut self.pool,
         )?;
-        (st.seeded, st.dropped_seeds, st.saturated_slots) =
-            (rep.seeded, rep.dropped, rep.saturated);
-        st.seeded_per_class = rep.per_class;
-        self.tags.born(self.pool.len() - before);
-        for p in &self.pool.as_slice()[before..] {
-            for (acc, x) in st.seeded_position_sum.iter_mut().zip(p.pos().to_array()) {
-                *acc += x as f64;
-            }
-        }
-        st.timings.seed_ms = ms(t);
-
-        let t = Instant::now();
-        self.samples.resize(4 * self.pool.len(), 0.0);
-        classify::classify_particles(
-            &self.grid,
-            &self.classify,
-            self.pool.as_mut_slice(),
-            &mut self.samples,
-            &mut self.scratch,
-        )?;
-        st.timings.classify_ms = ms(t);
-
-        let t = Instant::now();
-        st.invalid = advect::advect_particles(
-            &self.advect,
-            input.dt,
-            &self.samples,
-            input.collider,
-            self.pool.as_mut_slice(),
-        )?;
-        self.tags.age(input.dt);
-        st.timings.advect_ms = ms(t);
-
-        let t = Instant::now();
-        self.tags.retain_alive(self.pool.as_slice());
-        st.removed = self.pool.compact() as u32;
-        st.counts = count_classes(self.pool.as_slice());
-        st.timings.compact_ms = ms(t);
-
-        self.step = self.step.wrapping_add(1);
-        st.timings.total_ms = ms(t_all);
-        Ok(st)
+        self.inner.step(&cpu, input.dt, Some(input.collider))
     }
 
+    /// The driver, for a pipeline that runs it over frames of substeps (`set_frame` once,
+    /// then `step` per substep).
+    pub fn driver_mut(&mut self) -> &mut CoreSystem<CpuBackend> {
+        &mut self.inner
+    }
+    /// The driver.
+    pub fn driver(&self) -> &CoreSystem<CpuBackend> {
+        &self.inner
+    }
+    /// The driver's world-unit settings.
+    pub fn settings(&self) -> &DiffuseSettings {
+        self.inner.settings()
+    }
     /// The living particles, in pool order.
     pub fn particles(&self) -> &[DiffuseParticle] {
-        self.pool.as_slice()
+        self.inner.pool().as_slice()
     }
     /// Number of living particles.
     pub fn len(&self) -> usize {
-        self.pool.len()
+        self.inner.pool().len()
     }
     /// True without living particles.
     pub fn is_empty(&self) -> bool {
-        self.pool.is_empty()
+        self.inner.pool().is_empty()
     }
     /// The pool's fixed capacity `n_seed·n_node + n_max`.
     pub fn capacity(&self) -> usize {
-        self.pool.capacity()
+        self.inner.pool().capacity()
     }
     /// Living particles per class.
     pub fn counts(&self) -> ClassCounts {
-        count_classes(self.pool.as_slice())
+        count_classes(self.particles())
     }
     /// Positions of the living particles.
     pub fn positions(&self) -> impl ExactSizeIterator<Item = Vec3> + '_ {
-        self.pool.as_slice().iter().map(DiffuseParticle::pos)
+        self.particles().iter().map(DiffuseParticle::pos)
     }
     /// Velocities of the living particles.
     pub fn velocities(&self) -> impl ExactSizeIterator<Item = Vec3> + '_ {
-        self.pool.as_slice().iter().map(DiffuseParticle::vel)
+        self.particles().iter().map(DiffuseParticle::vel)
     }
     /// Classes of the living particles.
     pub fn classes(&self) -> impl ExactSizeIterator<Item = Class> + '_ {
-        self.pool.as_slice().iter().map(DiffuseParticle::class)
+        self.particles().iter().map(DiffuseParticle::class)
     }
     /// Lifetimes of the living particles, seconds.
     pub fn lifetimes(&self) -> impl ExactSizeIterator<Item = f32> + '_ {
-        self.pool.as_slice().iter().map(|p| p.lifetime)
+        self.particles().iter().map(|p| p.lifetime)
     }
     /// Ids and ages of the living particles, in pool order ([`DiffuseTags`]).
     pub fn tags(&self) -> &DiffuseTags {
-        &self.tags
+        self.inner.tags()
     }
     /// Writes the living particles as `diffuse_NNNN.ply` content ([`write_ply`]).
     pub fn write_ply<W: std::io::Write>(&self, w: W, opt: &PlyOptions) -> std::io::Result<()> {
-        write_ply(w, self.pool.as_slice(), &self.tags, opt)
+        write_ply(w, self.particles(), self.tags(), opt)
     }
     /// Adds particles by hand (a custom emitter, a restart, a test), as seeds are added:
     /// those that do not fit are dropped; returns how many were dropped. Those added get
     /// fresh ids and age 0.
     pub fn insert(&mut self, particles: &[DiffuseParticle]) -> usize {
-        let (added, dropped) = self.pool.append(particles);
-        self.tags.born(added);
+        let (pool, tags) = self.inner.pool_and_tags_mut();
+        let (added, dropped) = pool.append(particles);
+        tags.born(added);
         dropped
     }
     /// Removes every particle; the step counter and the next id are kept.
     pub fn clear(&mut self) {
-        self.pool.clear();
-        self.tags.clear();
+        let (pool, tags) = self.inner.pool_and_tags_mut();
+        pool.clear();
+        tags.clear();
     }
     /// The step number the next step's random numbers use (0 after [`Self::new`]; each
     /// step increments it, so substeps of one frame draw different numbers).
     pub fn step_index(&self) -> u32 {
-        self.step
+        self.inner.step_index()
     }
     /// Sets the step number (to resume a run exactly).
     pub fn set_step_index(&mut self, step: u32) {
-        self.step = step;
+        self.inner.set_step_index(step);
     }
     /// The configuration.
     pub fn config(&self) -> &DiffuseConfig {
@@ -489,18 +379,15 @@ impl DiffuseSystem {
     }
     /// The longest step for which the emitted amount stays exactly proportional to dt.
     pub fn max_invariant_dt(&self) -> f32 {
-        self.config.seeding.max_invariant_dt(
-            self.geometry.particle_diameter,
-            self.config.gravity.length(),
-        )
+        self.inner.max_invariant_dt()
     }
     /// The classification parameters in world units.
     pub fn classify_params(&self) -> &ClassifyParams {
-        &self.classify
+        &self.settings().classify
     }
     /// The advection parameters in world units.
     pub fn advect_params(&self) -> &AdvectParams {
-        &self.advect
+        &self.settings().advect
     }
 }
 
@@ -540,6 +427,18 @@ impl ParticleStages for CpuBackend {
 
     fn pool_len(&self, pool: &DiffusePool) -> usize {
         pool.len()
+    }
+
+    fn append_pool(
+        &self,
+        pool: &mut DiffusePool,
+        particles: &[DiffuseParticle],
+    ) -> Result<(usize, usize), CpuError> {
+        Ok(pool.append(particles))
+    }
+
+    fn host_pool<'a>(&self, pool: &'a DiffusePool) -> Option<&'a [DiffuseParticle]> {
+        Some(pool.as_slice())
     }
 
     fn download_pool(
@@ -599,8 +498,8 @@ impl ParticleStages for CpuBackend {
         pool: &mut DiffusePool,
         samples: &mut Vec<f32>,
     ) -> Result<ClassCounts, CpuError> {
-        let mut scratch = classify::ClassifyScratch::default();
-        classify::classify_particles(grid, params, pool.as_mut_slice(), samples, &mut scratch)
+        let (particles, scratch) = pool.parts_mut();
+        classify::classify_particles(grid, params, particles, samples, scratch)
     }
 
     fn advect(

@@ -6,6 +6,7 @@
 //! compaction is the paper's partition made stable — living particles keep their relative
 //! order, so a seeded run repeats bit for bit.
 
+use super::classify::ClassifyScratch;
 use crate::CpuError;
 use spindrift_core::particles::DiffuseParticle;
 use spindrift_core::CoreError;
@@ -15,6 +16,9 @@ use spindrift_core::CoreError;
 pub struct DiffusePool {
     particles: Vec<DiffuseParticle>,
     capacity: usize,
+    /// The classification's sort buffers, kept with the pool they sort (reused by every
+    /// step).
+    scratch: ClassifyScratch,
 }
 
 impl Clone for DiffusePool {
@@ -26,6 +30,7 @@ impl Clone for DiffusePool {
         Self {
             particles,
             capacity: self.capacity,
+            scratch: self.scratch.clone_with_room(self.capacity),
         }
     }
 }
@@ -44,6 +49,7 @@ impl DiffusePool {
         Ok(Self {
             particles,
             capacity,
+            scratch: ClassifyScratch::default(),
         })
     }
 
@@ -75,6 +81,11 @@ impl DiffusePool {
     /// The particles, mutably (their number cannot change through this).
     pub fn as_mut_slice(&mut self) -> &mut [DiffuseParticle] {
         &mut self.particles
+    }
+
+    /// The particles and the classification's scratch, both mutably.
+    pub(crate) fn parts_mut(&mut self) -> (&mut [DiffuseParticle], &mut ClassifyScratch) {
+        (&mut self.particles, &mut self.scratch)
     }
 
     /// Appends as many of `seeds` as fit, in order; returns `(appended, dropped)`.

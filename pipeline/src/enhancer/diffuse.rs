@@ -1,13 +1,15 @@
-//! Where the diffuse stage of a frame runs: the CPU's `DiffuseSystem` or, with the `wgpu`
-//! feature, [`WgpuDiffuse`] (see the [`crate::enhancer`] docs).
+//! Where the diffuse stage of a frame runs: one driver, [`BackendDiffuse`] over the core's
+//! `DiffuseSystem`, on the CPU ([`CpuDiffuse`]) or, with the `wgpu` feature, the GPU
+//! ([`WgpuDiffuse`]) (see the [`crate::enhancer`] docs).
 
 use super::DiffuseCounts;
 use crate::Error;
-use glam::Vec3;
+use spindrift_core::diffuse_system::DiffuseSystem;
+use spindrift_core::particles::ParticleStages;
 use spindrift_cpu::diffuse::{
-    ClassCounts, Collider, DiffuseParticle, DiffuseSystem, DiffuseTags, LayerView, NoSolids,
-    StepInput,
+    ClassCounts, Collider, DiffuseConfig, DiffuseParticle, DiffuseTags, LayerView, SceneGeometry,
 };
+use spindrift_cpu::CpuBackend;
 
 /// One frame of the diffuse stage: the fluid the particles sample, the analysed layers they
 /// are seeded from, the frame's length and the solids.
@@ -34,7 +36,7 @@ pub struct DiffuseFrameStats {
     pub dropped_seeds: u64,
     /// Seeds born per class at birth, summed over the substeps.
     pub born: ClassCounts,
-    /// Sum of the seeds' birth positions (the CPU stage only; `None` on the GPU, which
+    /// Sum of the seeds' birth positions (a host pool only; `None` on the GPU, which
     /// reads back the pool once a frame, after the seeds have moved).
     pub born_position_sum: Option<[f64; 3]>,
     /// Diffuse substeps run.
@@ -79,88 +81,43 @@ pub trait DiffuseStage<B>: Send {
     fn backend_name(&self) -> &'static str;
 }
 
-/// The diffuse stage on the CPU: `DiffuseSystem::step` per substep, whatever the backend.
-impl<B> DiffuseStage<B> for DiffuseSystem {
-    fn frame(&mut self, _backend: &B, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats, Error> {
-        // Zero-copy views: [f32; 3] and glam's Vec3 are both 12-byte Pod.
-        let fluid_positions: &[Vec3] = bytemuck::cast_slice(f.positions);
-        let fluid_velocities: &[Vec3] = bytemuck::cast_slice(f.velocities);
-        let (n, dt) = diffuse_substeps(f.frame_dt, self.max_invariant_dt());
-        let mut out = DiffuseFrameStats {
-            steps: n,
-            ..DiffuseFrameStats::default()
-        };
-        for _ in 0..n {
-            let r = self.step(&StepInput {
-                fluid_positions,
-                fluid_velocities,
-                layers: f.layers,
-                dt,
-                collider: f.solids.unwrap_or(&NoSolids),
-            })?;
-            out.dropped_seeds += r.dropped_seeds as u64;
-            out.born = add_counts(out.born, r.seeded_per_class);
-            let sum = out.born_position_sum.get_or_insert([0.0; 3]);
-            for (a, b) in sum.iter_mut().zip(r.seeded_position_sum) {
-                *a += b;
-            }
-            out.counts = r.counts;
-        }
-        Ok(out)
-    }
-    fn particles(&self) -> &[DiffuseParticle] {
-        DiffuseSystem::particles(self)
-    }
-    fn tags(&self) -> &DiffuseTags {
-        DiffuseSystem::tags(self)
-    }
-    fn backend_name(&self) -> &'static str {
-        "cpu"
+/// The diffuse stage on a backend `D`: the core's one driver (`DiffuseSystem<D>`). Per
+/// frame one `set_frame` (the fluid uploaded and binned once, the layers uploaded) and the
+/// substeps ([`diffuse_substeps`]); then, for a pool in device memory, one read-back for
+/// the files and the counts. [`CpuDiffuse`] runs it on the CPU backend whatever the
+/// enhancer's, [`WgpuDiffuse`] on the enhancer's GPU.
+pub struct BackendDiffuse<D: ParticleStages> {
+    sys: DiffuseSystem<D>,
+    name: &'static str,
+}
+
+impl<D: ParticleStages> std::fmt::Debug for BackendDiffuse<D> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BackendDiffuse")
+            .field("backend", &self.name)
+            .field("system", &self.sys)
+            .finish()
     }
 }
 
-/// The diffuse stage on the GPU: `spindrift_wgpu::diffuse::GpuDiffuse` with the CPU
-/// system's parameters (so the same pool capacity, step indices and substeps); per frame
-/// one upload of the fluid and the layers (binned once), the substeps on the device, and
-/// one read-back of the pool for the files and the counts.
-#[cfg(feature = "wgpu")]
-#[derive(Debug)]
-pub struct WgpuDiffuse {
-    sys: spindrift_wgpu::diffuse::GpuDiffuse,
-}
-
-#[cfg(feature = "wgpu")]
-impl WgpuDiffuse {
-    /// The GPU twin of `cpu`, starting from its state (particles and step index).
-    pub fn from_cpu(g: &spindrift_wgpu::WgpuBackend, cpu: &DiffuseSystem) -> Result<Self, Error> {
-        let c = cpu.config();
-        let geo = cpu.geometry();
-        let settings = spindrift_wgpu::diffuse::GpuDiffuseSettings {
-            seed: c.seed,
-            seeding: c.seeding,
-            grid: geo.grid,
-            particle_diameter: geo.particle_diameter,
-            classify: *cpu.classify_params(),
-            advect: *cpu.advect_params(),
-            capacity: cpu.capacity(),
-        };
-        let mut sys = spindrift_wgpu::diffuse::GpuDiffuse::new(g, settings)?;
-        sys.insert(g, DiffuseSystem::particles(cpu))?;
-        sys.set_step_index(cpu.step_index());
-        sys.read_back(g)?;
-        Ok(Self { sys })
+impl<D: ParticleStages> BackendDiffuse<D>
+where
+    Error: From<D::Error>,
+{
+    /// The stage over a driver already built (`name`: `stats.jsonl`'s `diffuse_backend`).
+    pub fn new(sys: DiffuseSystem<D>, name: &'static str) -> Self {
+        Self { sys, name }
     }
-}
 
-#[cfg(feature = "wgpu")]
-impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
-    fn frame(
-        &mut self,
-        g: &spindrift_wgpu::WgpuBackend,
-        f: &DiffuseFrame<'_>,
-    ) -> Result<DiffuseFrameStats, Error> {
+    /// The driver.
+    pub fn system(&self) -> &DiffuseSystem<D> {
+        &self.sys
+    }
+
+    /// One frame on `d` ([`DiffuseStage::frame`]).
+    pub fn run(&mut self, d: &D, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats, Error> {
         self.sys.set_frame(
-            g,
+            d,
             bytemuck::cast_slice(f.positions),
             bytemuck::cast_slice(f.velocities),
             f.layers,
@@ -171,12 +128,89 @@ impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
             ..DiffuseFrameStats::default()
         };
         for _ in 0..n {
-            let r = self.sys.step(g, dt, f.solids)?;
+            let r = self.sys.step(d, dt, f.solids)?;
             out.dropped_seeds += r.dropped_seeds as u64;
             out.born = add_counts(out.born, r.seeded_per_class);
+            if let Some(s) = r.seeded_position_sum {
+                let sum = out.born_position_sum.get_or_insert([0.0; 3]);
+                for (a, b) in sum.iter_mut().zip(s) {
+                    *a += b;
+                }
+            }
+            out.counts = r.counts;
         }
-        out.counts = spindrift_cpu::diffuse::count_classes(self.sys.read_back(g)?);
+        self.sys.end_frame();
+        if d.host_pool(self.sys.pool()).is_none() {
+            self.sys.read_back(d)?;
+        }
         Ok(out)
+    }
+
+    /// The living particles after the last frame: the host pool, or the last read-back.
+    pub fn particles_on<'a>(&'a self, d: &D) -> &'a [DiffuseParticle] {
+        d.host_pool(self.sys.pool())
+            .unwrap_or_else(|| self.sys.particles())
+    }
+}
+
+/// The diffuse stage on the CPU backend, whatever the enhancer's.
+pub type CpuDiffuse = BackendDiffuse<CpuBackend>;
+
+impl CpuDiffuse {
+    /// The CPU stage of a scene's configuration.
+    pub fn from_config(config: DiffuseConfig, geometry: SceneGeometry) -> Result<Self, Error> {
+        let cpu = CpuBackend::new();
+        let settings = config.settings(&geometry)?;
+        let mut sys = DiffuseSystem::new(&cpu, settings)?;
+        // Host memory: the frame's copies go as soon as they are not needed.
+        sys.keep_buffers(false);
+        Ok(Self::new(sys, "cpu"))
+    }
+}
+
+impl<B> DiffuseStage<B> for CpuDiffuse {
+    fn frame(&mut self, _backend: &B, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats, Error> {
+        self.run(&CpuBackend::new(), f)
+    }
+    fn particles(&self) -> &[DiffuseParticle] {
+        self.particles_on(&CpuBackend::new())
+    }
+    fn tags(&self) -> &DiffuseTags {
+        self.sys.tags()
+    }
+    fn backend_name(&self) -> &'static str {
+        self.name
+    }
+}
+
+/// The diffuse stage on the GPU, with the CPU stage's settings (so the same pool
+/// capacity, step indices and substeps); per frame one upload of the fluid and the layers
+/// (binned once), the substeps on the device, and one read-back of the pool for the files
+/// and the counts.
+#[cfg(feature = "wgpu")]
+pub type WgpuDiffuse = BackendDiffuse<spindrift_wgpu::WgpuBackend>;
+
+#[cfg(feature = "wgpu")]
+impl WgpuDiffuse {
+    /// The GPU twin of `cpu`, starting from its state (particles and step index).
+    pub fn from_cpu(g: &spindrift_wgpu::WgpuBackend, cpu: &CpuDiffuse) -> Result<Self, Error> {
+        let c = cpu.system();
+        let mut sys = DiffuseSystem::new(g, *c.settings())?;
+        sys.insert(g, cpu.particles_on(&CpuBackend::new()))?;
+        sys.set_step_index(c.step_index());
+        sys.read_back(g)?;
+        Ok(Self::new(sys, "wgpu"))
+    }
+}
+
+#[cfg(feature = "wgpu")]
+impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
+    fn frame(
+        &mut self,
+        g: &spindrift_wgpu::WgpuBackend,
+        f: &DiffuseFrame<'_>,
+    ) -> Result<DiffuseFrameStats, Error> {
+        self.run(g, f)
     }
     fn particles(&self) -> &[DiffuseParticle] {
         self.sys.particles()
@@ -185,6 +219,6 @@ impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
         self.sys.tags()
     }
     fn backend_name(&self) -> &'static str {
-        "wgpu"
+        self.name
     }
 }

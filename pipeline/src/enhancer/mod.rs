@@ -34,10 +34,12 @@ mod diffuse;
 
 #[cfg(feature = "wgpu")]
 pub use capture::WgpuCapture;
-pub use capture::{CpuCapture, FrameCapture};
+pub use capture::{BackendCapture, CpuCapture, FrameCapture};
 #[cfg(feature = "wgpu")]
 pub use diffuse::WgpuDiffuse;
-pub use diffuse::{diffuse_substeps, DiffuseFrame, DiffuseFrameStats, DiffuseStage};
+pub use diffuse::{
+    diffuse_substeps, BackendDiffuse, CpuDiffuse, DiffuseFrame, DiffuseFrameStats, DiffuseStage,
+};
 
 use crate::Error;
 use serde::Serialize;
@@ -47,7 +49,7 @@ use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, SceneScales};
 use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
-    Collider, DiffuseConfig, DiffuseParticle, DiffuseSystem, DiffuseTags, LayerView, SceneGeometry,
+    Collider, DiffuseConfig, DiffuseParticle, DiffuseTags, LayerView, SceneGeometry,
 };
 use std::time::Instant;
 
@@ -150,7 +152,7 @@ impl Enhancer<spindrift_wgpu::WgpuBackend> {
             )));
         }
         if let Some((c, geo)) = self.config.diffuse {
-            let cpu = DiffuseSystem::new(c, geo).map_err(|e| Error::Cpu(e).within("diffuse"))?;
+            let cpu = CpuDiffuse::from_config(c, geo).map_err(|e| e.within("diffuse"))?;
             let gpu = WgpuDiffuse::from_cpu(&self.backend, &cpu)
                 .map_err(|e| e.within("diffuse (wgpu)"))?;
             self.diffuse = Some(Box::new(gpu));
@@ -180,7 +182,7 @@ where
         crate::limits::check_enhancer(&config)?;
         let diffuse = match config.diffuse {
             Some((c, g)) => Some(Box::new(
-                DiffuseSystem::new(c, g).map_err(|e| Error::Cpu(e).within("diffuse"))?,
+                CpuDiffuse::from_config(c, g).map_err(|e| e.within("diffuse"))?,
             ) as Box<dyn DiffuseStage<B>>),
             None => None,
         };
