@@ -1,7 +1,8 @@
 //! Buffers (twin of `shaders/buffers.wgsl`): allocation, transfers and fill — the
 //! [`spindrift_core::traits::Backend`] part of the backend.
 
-use crate::context::{Access, KernelDesc, K};
+use crate::kernel::{Access, Kernel, KernelDesc, Module};
+use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
@@ -17,12 +18,36 @@ pub(crate) struct FillParams {
 }
 const _: () = assert!(core::mem::size_of::<FillParams>() == 16);
 
-pub(crate) const FILL: KernelDesc = KernelDesc {
-    stage: "buffers",
+const SHADER: Stage = Stage {
+    name: "buffers",
+    source: include_str!("../shaders/buffers.wgsl"),
+    params_size: core::mem::size_of::<FillParams>(),
+};
+/// This stage's WGSL modules.
+pub(crate) const SHADERS: &[Stage] = &[SHADER];
+
+const FILL: KernelDesc = KernelDesc {
     entry: "fill_main",
     label: "buffers::fill",
     storage: &[(1, Access::ReadWrite)],
 };
+
+/// The pipeline of `fill_main`.
+pub(crate) struct Kernels {
+    fill: Kernel,
+}
+
+impl Kernels {
+    pub(crate) fn build(device: &wgpu::Device) -> Result<Self, WgpuError> {
+        let m = Module::new(device, SHADER)?;
+        Ok(Self {
+            fill: m.kernel(&FILL)?,
+        })
+    }
+}
+
+/// No scratch buffers.
+pub(crate) type Scratch = ();
 
 /// Bytes of `len` floats.
 fn bytes(len: usize) -> u64 {
@@ -89,7 +114,7 @@ impl WgpuBackend {
             one: 1.0,
             _pad: 0,
         };
-        rec.dispatch(K::Fill, &p, &[&dst.buffer], n)?;
+        rec.dispatch(&self.ctx.kernels.buffers.fill, &p, &[&dst.buffer], n)?;
         rec.submit()
     }
 }

@@ -1,6 +1,9 @@
 //! Depth capture and peeling on the GPU (twin of `core::capture`, `backend-cpu/src/capture.rs`
 //! and `shaders/capture.wgsl`): an atomic splat, one invocation per particle, never a loop
 //! over every particle for every pixel.
+//! (Peel stays here, not in a `peel.rs`: it shares the uniforms (λ is a field of
+//! [`CaptureUniforms`]), the counters buffer (its count is word 1) and the particle and pixel
+//! helpers of `capture.wgsl`, and `capture_frame` chains layers and peels in one batch.)
 //!
 //! ## Why a splat and not rasterised impostors
 //! A compute splat evaluates the core's [`sphere_depth`](spindrift_core::capture::sphere_depth)
@@ -40,7 +43,9 @@
 //! at [`pixel_of`](spindrift_core::capture::CaptureParams::pixel_of) of its centre; the
 //! number peeled is counted with an atomic and read back (4 bytes, the trait returns it).
 
-use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::context::Recorder;
+use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
+use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::capture::{check_capture_buffers, CaptureParams};
@@ -66,14 +71,20 @@ const _: () = assert!(core::mem::size_of::<CaptureUniforms>() == 48);
 
 use Access::{Read, ReadWrite};
 
-pub(crate) const CLEAR: KernelDesc = KernelDesc {
-    stage: "capture",
+const SHADER: Stage = Stage {
+    name: "capture",
+    source: include_str!("../shaders/capture.wgsl"),
+    params_size: core::mem::size_of::<CaptureUniforms>(),
+};
+/// This stage's WGSL modules.
+pub(crate) const SHADERS: &[Stage] = &[SHADER];
+
+const CLEAR: KernelDesc = KernelDesc {
     entry: "clear_main",
     label: "capture::clear",
     storage: &[(4, ReadWrite), (5, ReadWrite), (6, ReadWrite)],
 };
-pub(crate) const DEPTH: KernelDesc = KernelDesc {
-    stage: "capture",
+const DEPTH: KernelDesc = KernelDesc {
     entry: "depth_main",
     label: "capture::depth",
     storage: &[
@@ -84,8 +95,7 @@ pub(crate) const DEPTH: KernelDesc = KernelDesc {
         (6, ReadWrite),
     ],
 };
-pub(crate) const VELOCITY: KernelDesc = KernelDesc {
-    stage: "capture",
+const VELOCITY: KernelDesc = KernelDesc {
     entry: "velocity_main",
     label: "capture::velocity",
     storage: &[
@@ -97,8 +107,7 @@ pub(crate) const VELOCITY: KernelDesc = KernelDesc {
         (6, ReadWrite),
     ],
 };
-pub(crate) const RESOLVE: KernelDesc = KernelDesc {
-    stage: "capture",
+const RESOLVE: KernelDesc = KernelDesc {
     entry: "resolve_main",
     label: "capture::resolve",
     storage: &[
@@ -109,12 +118,46 @@ pub(crate) const RESOLVE: KernelDesc = KernelDesc {
         (8, ReadWrite),
     ],
 };
-pub(crate) const PEEL: KernelDesc = KernelDesc {
-    stage: "capture",
+const PEEL: KernelDesc = KernelDesc {
     entry: "peel_main",
     label: "capture::peel",
     storage: &[(1, Read), (6, ReadWrite), (7, ReadWrite), (9, ReadWrite)],
 };
+
+/// The pipelines of the capture passes and the peel.
+pub(crate) struct Kernels {
+    clear: Kernel,
+    depth: Kernel,
+    velocity: Kernel,
+    resolve: Kernel,
+    peel: Kernel,
+}
+
+impl Kernels {
+    pub(crate) fn build(device: &wgpu::Device) -> Result<Self, WgpuError> {
+        let m = Module::new(device, SHADER)?;
+        Ok(Self {
+            clear: m.kernel(&CLEAR)?,
+            depth: m.kernel(&DEPTH)?,
+            velocity: m.kernel(&VELOCITY)?,
+            resolve: m.kernel(&RESOLVE)?,
+            peel: m.kernel(&PEEL)?,
+        })
+    }
+}
+
+/// The capture's scratch buffers.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// The per-pixel depth keys.
+    keys: Grown,
+    /// The per-pixel fixed-point sums (8 words).
+    sums: Grown,
+    /// The speed maximum and the peel count.
+    counters: Grown,
+    /// The peel count of each layer of a frame.
+    peeled: Grown,
+}
 
 /// `n` as a `u32` invocation count, `what` naming it in the capacity error.
 fn count(n: usize, what: &'static str) -> Result<u32, CoreError> {
@@ -175,32 +218,33 @@ struct LayerBuffers<'a> {
 
 /// Records the four passes of one layer (module docs) into `rec`.
 fn record_layer(
-    rec: &mut crate::context::Recorder<'_>,
+    rec: &mut Recorder<'_>,
     u: &CaptureUniforms,
     b: &LayerBuffers<'_>,
 ) -> Result<(), WgpuError> {
     let px = u.pixels as u64;
-    let keys = rec.scratch(Scratch::CaptureKeys, 4 * px)?;
-    let sums = rec.scratch(Scratch::CaptureSums, 32 * px)?;
-    let counters = rec.scratch(Scratch::CaptureCounters, 16)?;
-    rec.dispatch(K::CaptureClear, u, &[&keys, &sums, &counters], u.pixels)?;
+    let k = &rec.ctx().kernels.capture;
+    let keys = rec.scratch(|s| &mut s.capture.keys, "capture keys", 4 * px)?;
+    let sums = rec.scratch(|s| &mut s.capture.sums, "capture sums", 32 * px)?;
+    let counters = rec.scratch(|s| &mut s.capture.counters, "capture counters", 16)?;
+    rec.dispatch(&k.clear, u, &[&keys, &sums, &counters], u.pixels)?;
     if u.particles > 0 {
         let (pb, vb, ab) = (b.positions, b.velocities, b.active);
         rec.dispatch(
-            K::CaptureDepth,
+            &k.depth,
             u,
             &[pb, vb, ab, &keys, &counters],
             u.particles,
         )?;
         rec.dispatch(
-            K::CaptureVelocity,
+            &k.velocity,
             u,
             &[pb, vb, ab, &keys, &sums, &counters],
             u.particles,
         )?;
     }
     rec.dispatch(
-        K::CaptureResolve,
+        &k.resolve,
         u,
         &[&keys, &sums, &counters, b.depth, b.velocity],
         u.pixels,
@@ -210,17 +254,17 @@ fn record_layer(
 /// Records one peel against `depth`; the count lands in word 1 of the counters, which are
 /// cleared first.
 fn record_peel(
-    rec: &mut crate::context::Recorder<'_>,
+    rec: &mut Recorder<'_>,
     u: &CaptureUniforms,
     positions: &wgpu::Buffer,
     depth: &wgpu::Buffer,
     active: &wgpu::Buffer,
 ) -> Result<wgpu::Buffer, WgpuError> {
-    let counters = rec.scratch(Scratch::CaptureCounters, 16)?;
+    let counters = rec.scratch(|s| &mut s.capture.counters, "capture counters", 16)?;
     rec.clear(&counters, 16);
     if u.particles > 0 {
         rec.dispatch(
-            K::Peel,
+            &rec.ctx().kernels.capture.peel,
             u,
             &[positions, &counters, depth, active],
             u.particles,
@@ -344,7 +388,7 @@ impl WgpuBackend {
         let nn = count(n, "particles per capture")?;
         let u = uniforms(params, nn, count(px, "pixels per image")?, lambda);
         let mut rec = self.ctx.recorder("capture_frame");
-        let peeled = rec.scratch(Scratch::CapturePeeled, 4 * layers as u64)?;
+        let peeled = rec.scratch(|s| &mut s.capture.peeled, "capture peeled", 4 * layers as u64)?;
         for l in 0..layers {
             let b = LayerBuffers {
                 positions: &positions.buffer,

@@ -1,20 +1,23 @@
-//! The device context: adapter and device, every pipeline and bind-group layout (built once),
-//! the scratch and staging buffers (grown, never shrunk, reused), and [`Recorder`], the one
-//! `dispatch` helper every stage uses. A new stage (depth capture, diffuse particles) adds a
-//! WGSL file, its [`KernelDesc`]s to [`KERNELS`], and calls [`Recorder::dispatch`].
+//! The device context: adapter, device and queue, the uniform arena, the staging buffer
+//! (grown, never shrunk, reused), the error scopes, and [`Recorder`], the one `dispatch`
+//! helper every stage uses.
+//!
+//! The context keeps no table of kernels or scratch buffers: each stage file owns them
+//! (`kernel.rs`: a stage's kernels, built once from its WGSL module, and its scratch
+//! buffers). The `stages!` line in lib.rs gathers every stage: their `Kernels` are built by
+//! [`Context::new`] (so every shader's bindings are checked once, at start-up), their
+//! `Scratch` lives behind the state lock and is reached with [`Recorder::scratch`], and
+//! their WGSL modules make up `shaders::STAGES`.
 //!
 //! Uniform parameters live in an arena buffer of 256-byte slots: each dispatch of a batch
 //! takes the next slot, and the arena is written once when the batch is submitted, so one
 //! command buffer may dispatch a kernel many times with different parameters. The state lock
 //! is held from the first dispatch of a batch to its submission (and read-back), so batches
-//! from several threads never interleave their arena writes.
-//!
-//! (Over 600 lines: every pipeline and bind-group layout of the backend is created in one
-//! place, so a shader's bindings are checked once at start-up; splitting per stage is issue
-//! 13's work.)
+//! from several threads never interleave their arena writes or share a scratch buffer.
 
 use crate::error::WgpuError;
-use crate::shaders::{Stage, STAGES};
+use crate::kernel::{Grown, Kernel};
+use crate::{StageKernels, StageScratch};
 use bytemuck::Pod;
 use spindrift_core::CoreError;
 use std::num::NonZeroU64;
@@ -29,146 +32,9 @@ pub(crate) const WORKGROUP: u32 = 64;
 /// Largest workgroup count per dispatch dimension.
 const MAX_GROUPS: u32 = 65_535;
 
-/// How a kernel accesses a storage binding.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Access {
-    Read,
-    ReadWrite,
-}
-
-/// A compute kernel: an entry point of a stage, its storage bindings (binding 0 is always the
-/// stage's uniform `Params`).
-pub(crate) struct KernelDesc {
-    pub stage: &'static str,
-    pub entry: &'static str,
-    pub label: &'static str,
-    pub storage: &'static [(u32, Access)],
-}
-
-/// The kernels of this round, in the order of [`Kernel`]'s ids.
-pub(crate) const KERNELS: &[KernelDesc] = &[
-    crate::buffers::FILL,
-    crate::guided::RANGE,
-    crate::guided::TERMS,
-    crate::guided::ROWS,
-    crate::guided::COEFFICIENTS,
-    crate::guided::OUTPUT,
-    crate::surface::FEATURES,
-    crate::level::FEATURES,
-    crate::level::BLEND,
-    crate::regression::CHUNKS,
-    crate::regression::TREE,
-    crate::regression::UPDATE_Y,
-    crate::capture::CLEAR,
-    crate::capture::DEPTH,
-    crate::capture::VELOCITY,
-    crate::capture::RESOLVE,
-    crate::capture::PEEL,
-    crate::seeding::SEED,
-    crate::particles::SCAN_UP,
-    crate::particles::SCAN_DOWN,
-    crate::particles::COMPACT_FLAGS,
-    crate::particles::COMPACT_SCATTER,
-    crate::particles::BIN_COUNT,
-    crate::particles::BIN_SCATTER,
-    crate::particles::BIN_ORDER,
-    crate::particles::QUERY_COUNT,
-    crate::particles::QUERY_SCATTER,
-    crate::particles::CLASSIFY,
-    crate::particles::SEED_CLASSIFY,
-    crate::particles::SEED_WRITE,
-    crate::particles::ADVECT,
-];
-
-/// Index of a kernel in [`KERNELS`].
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum K {
-    Fill,
-    GuidedRange,
-    GuidedTerms,
-    GuidedRows,
-    GuidedCoefficients,
-    GuidedOutput,
-    Surface,
-    LevelFeatures,
-    Blend,
-    MomentChunks,
-    MomentTree,
-    UpdateY,
-    CaptureClear,
-    CaptureDepth,
-    CaptureVelocity,
-    CaptureResolve,
-    Peel,
-    SeedSlots,
-    ScanUp,
-    ScanDown,
-    CompactFlags,
-    CompactScatter,
-    BinCount,
-    BinScatter,
-    BinOrder,
-    QueryCount,
-    QueryScatter,
-    Classify,
-    SeedClassify,
-    SeedWrite,
-    Advect,
-}
-
-struct Kernel {
-    desc: &'static KernelDesc,
-    pipeline: wgpu::ComputePipeline,
-    layout: wgpu::BindGroupLayout,
-}
-
-/// Named scratch buffers, grown on demand.
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum Scratch {
-    /// Guided filter: two Df channels per pixel (terms, then (a, b)).
-    GuidedA,
-    /// Guided filter: row sums.
-    GuidedB,
-    /// Guided filter: fluid counts per pixel.
-    GuidedCount,
-    /// Guided filter: row-window fluid counts.
-    GuidedRowCount,
-    /// Guided filter: the range atomics.
-    GuidedRange,
-    /// Regression: chunk sums and the tree's second half.
-    Partials,
-    /// Regression: max |Δy|.
-    DyMax,
-    /// Level features: the layers' depths packed.
-    LevelDepths,
-    /// Level features: the layers' velocities packed.
-    LevelVelocities,
-    /// A 16-byte stand-in for an optional binding a kernel does not read.
-    Dummy,
-    /// Capture: the per-pixel depth keys.
-    CaptureKeys,
-    /// Capture: the per-pixel fixed-point sums (8 words).
-    CaptureSums,
-    /// Capture: the speed maximum and the peel count.
-    CaptureCounters,
-    /// Capture: the peel count of each layer of a frame.
-    CapturePeeled,
-    /// Seeding: the layers' depths packed.
-    SeedDepths,
-    /// Seeding: the layers' criteria packed.
-    SeedYs,
-    /// Seeding: the layers' velocities packed.
-    SeedVelocities,
-    /// Seeding: candidate and saturation counts.
-    SeedCounts,
-    /// Diffuse particles: per-class counts, killed count, seeding totals (8 words).
-    ParticleCounters,
-}
-const N_SCRATCH: usize = 19;
-
 struct State {
     arena: wgpu::Buffer,
-    scratch: [Option<wgpu::Buffer>; N_SCRATCH],
+    scratch: StageScratch,
     staging: Option<wgpu::Buffer>,
 }
 
@@ -178,7 +44,8 @@ pub(crate) struct Context {
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
-    kernels: Vec<Kernel>,
+    /// Every stage's kernels (`stages!` in lib.rs).
+    pub kernels: StageKernels,
     state: Mutex<State>,
     /// Errors outside any error scope (and device loss), reported by the next submission.
     stray: Arc<Mutex<Option<String>>>,
@@ -190,7 +57,7 @@ pub(crate) fn padded(bytes: u64) -> u64 {
 }
 
 impl Context {
-    /// Opens the first suitable Vulkan adapter and builds every kernel.
+    /// Opens the first suitable Vulkan adapter and builds every stage's kernels.
     pub fn new() -> Result<Self, WgpuError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
             backends: wgpu::Backends::VULKAN,
@@ -241,7 +108,7 @@ impl Context {
                 }
             });
         }
-        let kernels = build_kernels(&device)?;
+        let kernels = StageKernels::build(&device)?;
         let arena = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("uniform arena"),
             size: SLOT * SLOTS,
@@ -256,7 +123,7 @@ impl Context {
             kernels,
             state: Mutex::new(State {
                 arena,
-                scratch: Default::default(),
+                scratch: StageScratch::default(),
                 staging: None,
             }),
             stray,
@@ -320,91 +187,6 @@ impl Context {
     }
 }
 
-fn build_kernels(device: &wgpu::Device) -> Result<Vec<Kernel>, WgpuError> {
-    let mut modules: Vec<(&'static str, wgpu::ShaderModule)> = Vec::new();
-    let mut kernels = Vec::with_capacity(KERNELS.len());
-    for desc in KERNELS {
-        let stage: &Stage =
-            STAGES
-                .iter()
-                .find(|s| s.name == desc.stage)
-                .ok_or(WgpuError::Shader {
-                    kernel: desc.label,
-                    message: format!("no shader stage `{}`", desc.stage),
-                })?;
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        if !modules.iter().any(|(n, _)| *n == stage.name) {
-            let src = stage.module_source();
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(stage.name),
-                source: wgpu::ShaderSource::Wgsl(src.into()),
-            });
-            modules.push((stage.name, module));
-        }
-        let module = &modules
-            .iter()
-            .find(|(n, _)| *n == stage.name)
-            .ok_or(WgpuError::Shader {
-                kernel: desc.label,
-                message: "module missing".into(),
-            })?
-            .1;
-        let mut entries = vec![wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: NonZeroU64::new(stage.params_size as u64),
-            },
-            count: None,
-        }];
-        for &(binding, access) in desc.storage {
-            entries.push(wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage {
-                        read_only: access == Access::Read,
-                    },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            });
-        }
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some(desc.label),
-            entries: &entries,
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some(desc.label),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(desc.label),
-            layout: Some(&pipeline_layout),
-            module,
-            entry_point: Some(desc.entry),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(WgpuError::Shader {
-                kernel: desc.label,
-                message: e.to_string(),
-            });
-        }
-        kernels.push(Kernel {
-            desc,
-            pipeline,
-            layout,
-        });
-    }
-    Ok(kernels)
-}
-
 /// Workgroup counts `[x, y, 1]` for `invocations` of a 1-D kernel (y folds the excess).
 fn groups(invocations: u32) -> Result<[u32; 3], WgpuError> {
     let g = invocations.div_ceil(WORKGROUP).max(1);
@@ -432,50 +214,49 @@ pub(crate) struct Recorder<'a> {
     oom: Option<wgpu::ErrorScopeGuard>,
 }
 
-impl Recorder<'_> {
-    /// The scratch buffer `which`, at least `bytes` long (grown if needed; contents are
-    /// undefined after growth).
-    pub fn scratch(&mut self, which: Scratch, bytes: u64) -> Result<wgpu::Buffer, WgpuError> {
-        let need = padded(bytes);
-        let slot = &mut self.state.scratch[which as usize];
-        match slot {
-            Some(b) if b.size() >= need => Ok(b.clone()),
-            _ => {
-                let b = self
-                    .ctx
-                    .storage_buffer(&format!("scratch {which:?}"), need)?;
-                *slot = Some(b.clone());
-                Ok(b)
-            }
-        }
+impl<'a> Recorder<'a> {
+    /// The context the batch records on (its kernels, limits and device).
+    pub fn ctx(&self) -> &'a Context {
+        self.ctx
+    }
+
+    /// The scratch buffer `which` picks from the stages' scratch (`|s| &mut s.stage.buffer`),
+    /// at least `bytes` long (grown if needed; contents are undefined after growth).
+    pub fn scratch(
+        &mut self,
+        which: impl FnOnce(&mut StageScratch) -> &mut Grown,
+        label: &str,
+        bytes: u64,
+    ) -> Result<wgpu::Buffer, WgpuError> {
+        let ctx = self.ctx;
+        which(&mut self.state.scratch).get(ctx, label, bytes)
     }
 
     fn encoder(&mut self) -> &mut wgpu::CommandEncoder {
         self.encoder.get_or_insert_with(|| self.ctx.new_encoder())
     }
 
-    /// Runs kernel `k` over `invocations` (one per pixel, chunk or line segment; the kernel
+    /// Runs `kernel` over `invocations` (one per pixel, chunk or line segment; the kernel
     /// bounds-checks its index against the count in `params`). `buffers` follow the kernel's
     /// storage bindings in order.
     pub fn dispatch<P: Pod>(
         &mut self,
-        k: K,
+        kernel: &Kernel,
         params: &P,
         buffers: &[&wgpu::Buffer],
         invocations: u32,
     ) -> Result<(), WgpuError> {
-        self.dispatch_groups(k, params, buffers, groups(invocations)?)
+        self.dispatch_groups(kernel, params, buffers, groups(invocations)?)
     }
 
     /// Like [`Self::dispatch`] with explicit workgroup counts.
     pub fn dispatch_groups<P: Pod>(
         &mut self,
-        k: K,
+        kernel: &Kernel,
         params: &P,
         buffers: &[&wgpu::Buffer],
         groups: [u32; 3],
     ) -> Result<(), WgpuError> {
-        let kernel = &self.ctx.kernels[k as usize];
         if buffers.len() != kernel.desc.storage.len() {
             return Err(WgpuError::Command {
                 what: self.what,

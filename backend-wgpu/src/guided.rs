@@ -8,7 +8,8 @@
 //! `max(64, 4(2r + 1))` pixels per invocation; the direct sum that starts a segment adds at
 //! most 25%).
 
-use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
+use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
@@ -31,36 +32,76 @@ const _: () = assert!(core::mem::size_of::<GuidedParams>() == 32);
 
 use Access::{Read, ReadWrite};
 
-pub(crate) const RANGE: KernelDesc = KernelDesc {
-    stage: "guided",
+const SHADER: Stage = Stage {
+    name: "guided",
+    source: include_str!("../shaders/guided.wgsl"),
+    params_size: core::mem::size_of::<GuidedParams>(),
+};
+/// This stage's WGSL modules.
+pub(crate) const SHADERS: &[Stage] = &[SHADER];
+
+const RANGE: KernelDesc = KernelDesc {
     entry: "range_main",
     label: "guided::range",
     storage: &[(1, Read), (2, ReadWrite)],
 };
-pub(crate) const TERMS: KernelDesc = KernelDesc {
-    stage: "guided",
+const TERMS: KernelDesc = KernelDesc {
     entry: "terms_main",
     label: "guided::terms",
     storage: &[(1, Read), (2, ReadWrite), (4, ReadWrite), (6, ReadWrite)],
 };
-pub(crate) const ROWS: KernelDesc = KernelDesc {
-    stage: "guided",
+const ROWS: KernelDesc = KernelDesc {
     entry: "rows_main",
     label: "guided::rows",
     storage: &[(3, Read), (4, ReadWrite), (5, Read), (6, ReadWrite)],
 };
-pub(crate) const COEFFICIENTS: KernelDesc = KernelDesc {
-    stage: "guided",
+const COEFFICIENTS: KernelDesc = KernelDesc {
     entry: "coefficients_main",
     label: "guided::coefficients",
     storage: &[(2, ReadWrite), (3, Read), (4, ReadWrite), (5, Read)],
 };
-pub(crate) const OUTPUT: KernelDesc = KernelDesc {
-    stage: "guided",
+const OUTPUT: KernelDesc = KernelDesc {
     entry: "output_main",
     label: "guided::output",
     storage: &[(1, Read), (2, ReadWrite), (3, Read), (7, ReadWrite)],
 };
+
+/// The pipelines of the guided filter.
+pub(crate) struct Kernels {
+    range: Kernel,
+    terms: Kernel,
+    rows: Kernel,
+    coefficients: Kernel,
+    output: Kernel,
+}
+
+impl Kernels {
+    pub(crate) fn build(device: &wgpu::Device) -> Result<Self, WgpuError> {
+        let m = Module::new(device, SHADER)?;
+        Ok(Self {
+            range: m.kernel(&RANGE)?,
+            terms: m.kernel(&TERMS)?,
+            rows: m.kernel(&ROWS)?,
+            coefficients: m.kernel(&COEFFICIENTS)?,
+            output: m.kernel(&OUTPUT)?,
+        })
+    }
+}
+
+/// The guided filter's scratch buffers.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// Two Df channels per pixel (terms, then (a, b)).
+    a: Grown,
+    /// Row sums.
+    b: Grown,
+    /// Fluid counts per pixel.
+    count: Grown,
+    /// Row-window fluid counts.
+    row_count: Grown,
+    /// The range atomics.
+    range: Grown,
+}
 
 /// Pixels per invocation of a sliding pass: the direct sum of 2r + 1 terms that starts a
 /// segment stays below a quarter of its cost.
@@ -108,11 +149,12 @@ impl WgpuBackend {
         let np = n as u32;
         let px = n as u64 * 4;
         let mut rec = self.ctx.recorder("guided_filter");
-        let a = rec.scratch(Scratch::GuidedA, 4 * px)?;
-        let b = rec.scratch(Scratch::GuidedB, 4 * px)?;
-        let count = rec.scratch(Scratch::GuidedCount, px)?;
-        let row_count = rec.scratch(Scratch::GuidedRowCount, px)?;
-        let range = rec.scratch(Scratch::GuidedRange, 16)?;
+        let a = rec.scratch(|s| &mut s.guided.a, "guided a", 4 * px)?;
+        let b = rec.scratch(|s| &mut s.guided.b, "guided b", 4 * px)?;
+        let count = rec.scratch(|s| &mut s.guided.count, "guided count", px)?;
+        let row_count = rec.scratch(|s| &mut s.guided.row_count, "guided row count", px)?;
+        let range = rec.scratch(|s| &mut s.guided.range, "guided range", 16)?;
+        let k = &self.ctx.kernels.guided;
         let p = |segs: u32, invocations: u32| GuidedParams {
             width: w,
             height: h,
@@ -129,42 +171,42 @@ impl WgpuBackend {
         // 1. range of the fluid values (CHUNK pixels per invocation)
         let folds = np.div_ceil(64);
         rec.dispatch(
-            K::GuidedRange,
+            &k.range,
             &p(1, folds),
             &[&input.buffer, &range],
             folds,
         )?;
         // 2. terms (1, p', p'²) → a, count
         rec.dispatch(
-            K::GuidedTerms,
+            &k.terms,
             &p(1, np),
             &[&input.buffer, &range, &a, &count],
             np,
         )?;
         // 3. row sums a → b, count → row_count
         rec.dispatch(
-            K::GuidedRows,
+            &k.rows,
             &p(row_segs, rows),
             &[&a, &b, &count, &row_count],
             rows,
         )?;
         // 4. column sums of b, eq. 6–7 → (a, b) coefficients in a
         rec.dispatch(
-            K::GuidedCoefficients,
+            &k.coefficients,
             &p(col_segs, cols),
             &[&range, &b, &a, &row_count],
             cols,
         )?;
         // 5. row sums of the coefficients a → b (the counts are not needed again)
         rec.dispatch(
-            K::GuidedRows,
+            &k.rows,
             &p(row_segs, rows),
             &[&a, &b, &count, &row_count],
             rows,
         )?;
         // 6. column sums of b, eq. 8 → out
         rec.dispatch(
-            K::GuidedOutput,
+            &k.output,
             &p(col_segs, cols),
             &[&input.buffer, &range, &b, &out.buffer],
             cols,

@@ -2,7 +2,8 @@
 //! and `shaders/level.wgsl`). The layers' buffers are copied into one packed buffer on the
 //! device (layer k at k·pixels), so the kernel binds two buffers whatever #D is.
 
-use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
+use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
@@ -30,18 +31,51 @@ const _: () = assert!(core::mem::size_of::<LevelParams>() == 48);
 
 use Access::{Read, ReadWrite};
 
-pub(crate) const FEATURES: KernelDesc = KernelDesc {
-    stage: "level",
+const SHADER: Stage = Stage {
+    name: "level",
+    source: include_str!("../shaders/level.wgsl"),
+    params_size: core::mem::size_of::<LevelParams>(),
+};
+/// This stage's WGSL modules.
+pub(crate) const SHADERS: &[Stage] = &[SHADER];
+
+const FEATURES: KernelDesc = KernelDesc {
     entry: "features_main",
     label: "level::features",
     storage: &[(1, Read), (2, Read), (3, ReadWrite)],
 };
-pub(crate) const BLEND: KernelDesc = KernelDesc {
-    stage: "level",
+const BLEND: KernelDesc = KernelDesc {
     entry: "blend_main",
     label: "level::blend",
     storage: &[(4, Read), (5, Read), (6, Read), (7, ReadWrite)],
 };
+
+/// The pipelines of the level features and the blend.
+pub(crate) struct Kernels {
+    features: Kernel,
+    blend: Kernel,
+}
+
+impl Kernels {
+    pub(crate) fn build(device: &wgpu::Device) -> Result<Self, WgpuError> {
+        let m = Module::new(device, SHADER)?;
+        Ok(Self {
+            features: m.kernel(&FEATURES)?,
+            blend: m.kernel(&BLEND)?,
+        })
+    }
+}
+
+/// The level stage's scratch buffers.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// The layers' depths packed.
+    depths: Grown,
+    /// The layers' velocities packed.
+    velocities: Grown,
+    /// A 16-byte stand-in for an optional binding the kernel does not read.
+    dummy: Grown,
+}
 
 fn pixels(dims: Dims) -> Result<u32, CoreError> {
     u32::try_from(dims.len())
@@ -72,19 +106,19 @@ impl WgpuBackend {
         let np = pixels(dims)?;
         let px = n as u64 * 4;
         let mut rec = self.ctx.recorder("level_features");
-        let packed_d = rec.scratch(Scratch::LevelDepths, nl as u64 * px)?;
+        let packed_d = rec.scratch(|s| &mut s.level.depths, "level depths", nl as u64 * px)?;
         for (k, d) in depths.iter().enumerate() {
             rec.copy(&d.buffer, 0, &packed_d, k as u64 * px, px);
         }
         let packed_v = match velocities {
             Some(vs) => {
-                let b = rec.scratch(Scratch::LevelVelocities, nl as u64 * 4 * px)?;
+                let b = rec.scratch(|s| &mut s.level.velocities, "level velocities", nl as u64 * 4 * px)?;
                 for (k, v) in vs.iter().enumerate() {
                     rec.copy(&v.buffer, 0, &b, k as u64 * 4 * px, 4 * px);
                 }
                 b
             }
-            None => rec.scratch(Scratch::Dummy, 16)?,
+            None => rec.scratch(|s| &mut s.level.dummy, "level dummy", 16)?,
         };
         let p = LevelParams {
             pixels: np,
@@ -101,7 +135,7 @@ impl WgpuBackend {
             one: 1.0,
         };
         rec.dispatch(
-            K::LevelFeatures,
+            &self.ctx.kernels.level.features,
             &p,
             &[&packed_d, &packed_v, &out.buffer],
             np,
@@ -130,7 +164,7 @@ impl WgpuBackend {
         }
         let np = pixels(dims)?;
         let mut rec = self.ctx.recorder("blend");
-        let dummy = rec.scratch(Scratch::Dummy, 16)?;
+        let dummy = rec.scratch(|s| &mut s.level.dummy, "level dummy", 16)?;
         let (y2, f) = match level {
             Some((y2, f)) => (&y2.buffer, &f.buffer),
             None => (&dummy, &dummy),
@@ -149,7 +183,7 @@ impl WgpuBackend {
             omega2: omega[1],
             one: 1.0,
         };
-        rec.dispatch(K::Blend, &p, &[&y1.buffer, y2, f, &out.buffer], np)?;
+        rec.dispatch(&self.ctx.kernels.level.blend, &p, &[&y1.buffer, y2, f, &out.buffer], np)?;
         rec.submit()
     }
 }

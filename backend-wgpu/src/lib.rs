@@ -40,10 +40,19 @@
 //! against the float64 reference so that such a device still has to pass them.
 //!
 //! ## For implementors
-//! Pipelines and bind-group layouts are built once in the context; scratch and staging
-//! buffers are grown and reused; every kernel bounds-checks its invocation index. A new
-//! stage adds `shaders/<stage>.wgsl` (compiled after `math.wgsl`), its `KernelDesc`s in
-//! `context::KERNELS`, and records its work with the context's `Recorder::dispatch`.
+//! Each stage file owns its pipelines, layouts and scratch: `src/<stage>.rs` declares its
+//! kernels (`KernelDesc`: entry point, label, storage bindings) and its WGSL modules
+//! (`SHADERS`, each a `shaders::Stage` of `shaders/<stage>.wgsl`, compiled after
+//! `math.wgsl`), and defines `Kernels` (its pipelines, built once by `Kernels::build` when
+//! the context starts, so every shader's bindings are checked at start-up) and `Scratch`
+//! (its scratch buffers, `Default`, grown and reused, behind the context's state lock). It
+//! records its work on the context's `Recorder` (`dispatch` with
+//! `&self.ctx.kernels.<stage>.<kernel>`, `scratch` with `|s| &mut s.<stage>.<buffer>`).
+//! Adding a stage touches its file, its shader and one line: its name in the `stages!`
+//! list below, which declares the module and gathers its `Kernels`, `Scratch` and `SHADERS`
+//! (into `shaders::STAGES`, which the naga test validates). The context itself keeps only
+//! the device, the uniform arena, the staging buffer and the error scopes; every kernel
+//! bounds-checks its invocation index.
 //! Each trait call is one submission; only `download`, `logistic_moments` (33 floats),
 //! `update_y` (one float), `peel` (the count, one word) and the particle stages (their
 //! counts; `advect` with solids reads the pool back, see `src/particles.rs`) read back.
@@ -61,7 +70,8 @@
 //!
 //! ## Diffuse particles
 //! `spindrift_core::particles::ParticleStages` is implemented for [`WgpuBackend`]
-//! ([`WgpuPool`], [`WgpuFluidGrid`]; `src/particles.rs`): the fluid hash by a counting sort
+//! ([`WgpuPool`], [`WgpuFluidGrid`]; `src/particles.rs` calls one file per stage: `bin.rs`,
+//! `seeding.rs`, `classify.rs`, `advect.rs`, `compact.rs`): the fluid hash by a counting sort
 //! on the device, seeding (the CPU's seeds bit for bit), classification (neighbour counts
 //! and classes equal to the CPU's; the kernel-weighted velocity summed in another fixed
 //! order, a few roundings apart), advection (bit-identical given the same samples; solids
@@ -70,22 +80,34 @@
 //! `DiffuseSystem::step` with the pool kept on the device (`src/diffuse.rs`).
 #![warn(missing_docs)]
 
-mod buffers;
-mod capture;
 mod context;
 pub mod diffuse;
 mod error;
-mod guided;
-mod level;
+mod kernel;
 mod particles;
-mod regression;
-mod seeding;
 pub mod shaders;
-mod surface;
 
+// The stages, one line each: `mod <stage>;` and its kernels, scratch and shaders gathered
+// (see "For implementors" above, and `kernel::stages!`).
+kernel::stages! {
+    buffers,
+    guided,
+    surface,
+    level,
+    regression,
+    capture,
+    scan,
+    bin,
+    seeding,
+    classify,
+    advect,
+    compact,
+}
+
+pub use bin::WgpuFluidGrid;
 pub use error::{WgpuError, DRIVER_HINT};
 pub use guided::segment_len;
-pub use particles::{WgpuFluidGrid, WgpuPool};
+pub use particles::WgpuPool;
 pub use seeding::{SlotDecision, SLOT_FLOATS};
 
 use spindrift_core::capture::{Capture, CaptureParams};

@@ -3,7 +3,8 @@
 //! (chunk sums, then the pairwise tree in one workgroup), reading back only the 33 floats of
 //! the total; and the y update, reading back only max |Δy|.
 
-use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
+use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
@@ -53,24 +54,56 @@ impl From<MomentsGpu> for Moments<f32> {
 
 use Access::{Read, ReadWrite};
 
-pub(crate) const CHUNKS: KernelDesc = KernelDesc {
-    stage: "regression",
+const SHADER: Stage = Stage {
+    name: "regression",
+    source: include_str!("../shaders/regression.wgsl"),
+    params_size: core::mem::size_of::<RegressionParams>(),
+};
+/// This stage's WGSL modules.
+pub(crate) const SHADERS: &[Stage] = &[SHADER];
+
+const CHUNKS: KernelDesc = KernelDesc {
     entry: "chunks_main",
     label: "regression::chunks",
     storage: &[(1, Read), (2, Read), (3, ReadWrite)],
 };
-pub(crate) const TREE: KernelDesc = KernelDesc {
-    stage: "regression",
+const TREE: KernelDesc = KernelDesc {
     entry: "tree_main",
     label: "regression::tree",
     storage: &[(3, ReadWrite)],
 };
-pub(crate) const UPDATE_Y: KernelDesc = KernelDesc {
-    stage: "regression",
+const UPDATE_Y: KernelDesc = KernelDesc {
     entry: "update_y_main",
     label: "regression::update_y",
     storage: &[(1, Read), (4, Read), (5, ReadWrite), (6, ReadWrite)],
 };
+
+/// The pipelines of the moments and the y update.
+pub(crate) struct Kernels {
+    chunks: Kernel,
+    tree: Kernel,
+    update_y: Kernel,
+}
+
+impl Kernels {
+    pub(crate) fn build(device: &wgpu::Device) -> Result<Self, WgpuError> {
+        let m = Module::new(device, SHADER)?;
+        Ok(Self {
+            chunks: m.kernel(&CHUNKS)?,
+            tree: m.kernel(&TREE)?,
+            update_y: m.kernel(&UPDATE_Y)?,
+        })
+    }
+}
+
+/// The regression's scratch buffers.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// Chunk sums and the tree's second half.
+    partials: Grown,
+    /// max |Δy|.
+    dy_max: Grown,
+}
 
 fn pixels(dims: Dims) -> Result<u32, CoreError> {
     u32::try_from(dims.len())
@@ -113,14 +146,14 @@ impl WgpuBackend {
         };
         let mut rec = self.ctx.recorder("logistic_moments");
         // Chunk sums in the first half, the tree's other level in the second.
-        let partials = rec.scratch(Scratch::Partials, 2 * chunks as u64 * 33 * 4)?;
+        let partials = rec.scratch(|s| &mut s.regression.partials, "regression partials", 2 * chunks as u64 * 33 * 4)?;
         rec.dispatch(
-            K::MomentChunks,
+            &self.ctx.kernels.regression.chunks,
             &p,
             &[&features.buffer, &y.buffer, &partials],
             chunks,
         )?;
-        rec.dispatch_groups(K::MomentTree, &p, &[&partials], [1, 1, 1])?;
+        rec.dispatch_groups(&self.ctx.kernels.regression.tree, &p, &[&partials], [1, 1, 1])?;
         let mut m = MomentsGpu::default();
         rec.submit_and_read(&partials, 0, bytemuck::bytes_of_mut(&mut m))?;
         Ok(m.into())
@@ -165,10 +198,10 @@ impl WgpuBackend {
             one: 1.0,
         };
         let mut rec = self.ctx.recorder("update_y");
-        let dy = rec.scratch(Scratch::DyMax, 16)?;
+        let dy = rec.scratch(|s| &mut s.regression.dy_max, "regression dy max", 16)?;
         rec.clear(&dy, 16);
         rec.dispatch(
-            K::UpdateY,
+            &self.ctx.kernels.regression.update_y,
             &p,
             &[&features.buffer, &y_prev.buffer, &y.buffer, &dy],
             chunks,

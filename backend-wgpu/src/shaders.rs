@@ -1,5 +1,8 @@
 //! The WGSL sources: one file per stage under `shaders/`, each compiled as the shared
-//! prelude `math.wgsl` followed by the stage's file (WGSL has no includes).
+//! prelude `math.wgsl` followed by the stage's file (WGSL has no includes). The stages of
+//! the fluid hash (`bin`, `classify`, seeding's `seeding_append`) put `grid.wgsl` (its
+//! uniforms, cell arithmetic and neighbour search) before their own file, and `compact`
+//! puts `scan.wgsl` (its uniforms and flags) before its own.
 //!
 //! Public so that the naga validation test (no GPU needed) checks exactly what the device
 //! compiles, and that a stage's `Params` struct has the size of its Rust twin.
@@ -10,7 +13,8 @@ pub const MATH: &str = include_str!("../shaders/math.wgsl");
 /// A shader stage: its name (the file stem) and its own source.
 #[derive(Clone, Copy, Debug)]
 pub struct Stage {
-    /// File stem under `shaders/`, and the Rust module of its host side.
+    /// File stem under `shaders/`; its host side is `src/<name>.rs` (`seeding_append`:
+    /// `src/seeding.rs`).
     pub name: &'static str,
     /// The stage's source (without the prelude).
     pub source: &'static str,
@@ -18,59 +22,9 @@ pub struct Stage {
     pub params_size: usize,
 }
 
-/// Every stage of this round.
-pub const STAGES: [Stage; 10] = [
-    Stage {
-        name: "buffers",
-        source: include_str!("../shaders/buffers.wgsl"),
-        params_size: core::mem::size_of::<crate::buffers::FillParams>(),
-    },
-    Stage {
-        name: "guided",
-        source: include_str!("../shaders/guided.wgsl"),
-        params_size: core::mem::size_of::<crate::guided::GuidedParams>(),
-    },
-    Stage {
-        name: "surface",
-        source: include_str!("../shaders/surface.wgsl"),
-        params_size: core::mem::size_of::<crate::surface::SurfaceParams>(),
-    },
-    Stage {
-        name: "level",
-        source: include_str!("../shaders/level.wgsl"),
-        params_size: core::mem::size_of::<crate::level::LevelParams>(),
-    },
-    Stage {
-        name: "regression",
-        source: include_str!("../shaders/regression.wgsl"),
-        params_size: core::mem::size_of::<crate::regression::RegressionParams>(),
-    },
-    Stage {
-        name: "capture",
-        source: include_str!("../shaders/capture.wgsl"),
-        params_size: core::mem::size_of::<crate::capture::CaptureUniforms>(),
-    },
-    Stage {
-        name: "seeding",
-        source: include_str!("../shaders/seeding.wgsl"),
-        params_size: core::mem::size_of::<crate::seeding::SeedUniforms>(),
-    },
-    Stage {
-        name: "scan",
-        source: include_str!("../shaders/scan.wgsl"),
-        params_size: core::mem::size_of::<crate::particles::ScanUniforms>(),
-    },
-    Stage {
-        name: "classify",
-        source: include_str!("../shaders/classify.wgsl"),
-        params_size: core::mem::size_of::<crate::particles::ClassifyUniforms>(),
-    },
-    Stage {
-        name: "advect",
-        source: include_str!("../shaders/advect.wgsl"),
-        params_size: core::mem::size_of::<crate::particles::AdvectUniforms>(),
-    },
-];
+/// Every stage's WGSL modules, in the order of the `stages!` line of lib.rs (each stage file
+/// lists its own in `SHADERS`).
+pub const STAGES: [Stage; crate::MODULES] = crate::SHADERS;
 
 impl Stage {
     /// The module the device compiles: the prelude, then the stage.
@@ -83,3 +37,19 @@ impl Stage {
 pub fn stage(name: &str) -> Option<&'static Stage> {
     STAGES.iter().find(|s| s.name == name)
 }
+
+/// The source of a stage that shares another file's declarations: `shaders/<prelude>.wgsl`,
+/// then `shaders/<name>.wgsl` (`after!("grid", "bin")`: the fluid hash's stages after
+/// `grid.wgsl`; `after!("scan", "compact")`: compaction after the prefix sum's `Params`).
+macro_rules! after {
+    ($prelude:literal, $name:literal) => {
+        concat!(
+            include_str!(concat!("../shaders/", $prelude, ".wgsl")),
+            "\n// ---- ",
+            $name,
+            ".wgsl ----\n",
+            include_str!(concat!("../shaders/", $name, ".wgsl"))
+        )
+    };
+}
+pub(crate) use after;

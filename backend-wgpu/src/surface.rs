@@ -1,7 +1,8 @@
 //! Surface features (twin of `core::features`, `backend-cpu/src/surface.rs` and
 //! `shaders/surface.wgsl`): one invocation per pixel.
 
-use crate::context::{Access, KernelDesc, Scratch, K};
+use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
+use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
@@ -27,8 +28,15 @@ const _: () = assert!(core::mem::size_of::<SurfaceParams>() == 48);
 
 use Access::{Read, ReadWrite};
 
-pub(crate) const FEATURES: KernelDesc = KernelDesc {
-    stage: "surface",
+const SHADER: Stage = Stage {
+    name: "surface",
+    source: include_str!("../shaders/surface.wgsl"),
+    params_size: core::mem::size_of::<SurfaceParams>(),
+};
+/// This stage's WGSL modules.
+pub(crate) const SHADERS: &[Stage] = &[SHADER];
+
+const FEATURES: KernelDesc = KernelDesc {
     entry: "main",
     label: "surface::features",
     storage: &[
@@ -41,6 +49,27 @@ pub(crate) const FEATURES: KernelDesc = KernelDesc {
         (7, ReadWrite),
     ],
 };
+
+/// The pipeline of `surface::main`.
+pub(crate) struct Kernels {
+    features: Kernel,
+}
+
+impl Kernels {
+    pub(crate) fn build(device: &wgpu::Device) -> Result<Self, WgpuError> {
+        let m = Module::new(device, SHADER)?;
+        Ok(Self {
+            features: m.kernel(&FEATURES)?,
+        })
+    }
+}
+
+/// The surface features' scratch buffer.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// A 16-byte stand-in for the velocity bindings when there is no velocity.
+    dummy: Grown,
+}
 
 impl WgpuBackend {
     pub(crate) fn surface(
@@ -70,7 +99,7 @@ impl WgpuBackend {
             capacity: u32::MAX as usize,
         })?;
         let mut rec = self.ctx.recorder("surface_features");
-        let dummy = rec.scratch(Scratch::Dummy, 16)?;
+        let dummy = rec.scratch(|s| &mut s.surface.dummy, "surface dummy", 16)?;
         let (v, pv) = match velocity {
             Some((v, p)) => (&v.buffer, &p.buffer),
             None => (&dummy, &dummy),
@@ -88,7 +117,7 @@ impl WgpuBackend {
             _pad: [0; 3],
         };
         rec.dispatch(
-            K::Surface,
+            &self.ctx.kernels.surface.features,
             &p,
             &[
                 &depth.buffer,
