@@ -40,19 +40,23 @@
 //! against the float64 reference so that such a device still has to pass them.
 //!
 //! ## For implementors
-//! Each stage file owns its pipelines, layouts and scratch: `src/<stage>.rs` declares its
-//! kernels (`KernelDesc`: entry point, label, storage bindings) and its WGSL modules
-//! (`SHADERS`, each a `shaders::Stage` of `shaders/<stage>.wgsl`, compiled after
-//! `math.wgsl`), and defines `Kernels` (its pipelines, built once by `Kernels::build` when
-//! the context starts, so every shader's bindings are checked at start-up) and `Scratch`
-//! (its scratch buffers, `Default`, grown and reused, behind the context's state lock). It
-//! records its work on the context's `Recorder` (`dispatch` with
-//! `&self.ctx.kernels.<stage>.<kernel>`, `scratch` with `|s| &mut s.<stage>.<buffer>`).
-//! Adding a stage touches its file, its shader and one line: its name in the `stages!`
-//! list below, which declares the module and gathers its `Kernels`, `Scratch` and `SHADERS`
-//! (into `shaders::STAGES`, which the naga test validates). The context itself keeps only
-//! the device, the uniform arena, the staging buffer and the error scopes; every kernel
-//! bounds-checks its invocation index.
+//! Each stage file owns its pipelines, layouts and scratch (`src/kernel.rs` has the parts):
+//! `src/<stage>.rs` declares its kernels (`KernelDesc`: entry point, label, storage
+//! bindings) and its WGSL modules (`SHADERS`: `shaders::Stage`s of `shaders/<stage>.wgsl`,
+//! compiled after `math.wgsl`, or after a shared file with `shaders::after!`), and defines
+//! * `Kernels`, its pipelines and bind-group layouts, made by `Kernels::build(&device)` from
+//!   its `Module`s once, when the context starts (every shader's bindings are checked
+//!   there);
+//! * `Scratch`, its scratch buffers (`Grown`: grown, never shrunk, reused; `()` for none),
+//!   kept behind the context's state lock, so batches from several threads never share one.
+//!
+//! It records its work on the context's `Recorder`: `dispatch(&self.ctx.kernels.<stage>.<k>,
+//! ..)`, `scratch(|s| &mut s.<stage>.<buffer>, ..)`. Adding a stage touches its file, its
+//! shader and one line: its name in the `stages!` list below, which declares the module and
+//! gathers its `Kernels`, `Scratch` and `SHADERS` (the latter into `shaders::STAGES`, which
+//! the naga test validates). The context keeps only the device, the uniform arena, the
+//! staging buffer and the error scopes. Every kernel bounds-checks its invocation index.
+//!
 //! Each trait call is one submission; only `download`, `logistic_moments` (33 floats),
 //! `update_y` (one float), `peel` (the count, one word) and the particle stages (their
 //! counts; `advect` with solids reads the pool back, see `src/particles.rs`) read back.
