@@ -221,7 +221,8 @@ impl<'a> Recorder<'a> {
     }
 
     /// The scratch buffer `which` picks from the stages' scratch (`|s| &mut s.stage.buffer`),
-    /// at least `bytes` long (grown if needed; contents are undefined after growth).
+    /// at least `bytes` long (grown if needed, as a new buffer named `label`; contents are
+    /// undefined after growth).
     pub fn scratch(
         &mut self,
         which: impl FnOnce(&mut StageScratch) -> &mut Grown,
