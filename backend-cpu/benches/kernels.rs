@@ -18,11 +18,11 @@
 //! `cargo bench -p spindrift-cpu --bench kernels`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use spindrift_core::features::FeatureScales;
 use spindrift_core::image::{Dims, EMPTY};
 use spindrift_core::level::LevelScales;
 use spindrift_core::regression::YUpdate;
 use spindrift_core::rng::{uniform, Counter};
+use spindrift_core::surface::FeatureScales;
 use spindrift_core::traits::{ImageStages, Regression};
 use spindrift_core::SceneScales;
 use spindrift_cpu::CpuBackend;

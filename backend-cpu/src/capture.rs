@@ -120,9 +120,9 @@ fn sort_cell(cell: &mut [Slot], cam: f32) {
 
 impl CaptureScratch {
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
-    /// depth; all of them active. A stable counting sort by row (serial, the slots written
-    /// in index order), then each row in parallel: a stable counting sort by column, the
-    /// cell sorts. No per-particle array beside the slots.
+    /// depth; all of them active. The particles' cells in parallel, a stable counting sort
+    /// by row (serial, the slots written in index order), then each row in parallel: a
+    /// stable counting sort by column, the cell sorts.
     fn bin(
         &mut self,
         p: &CaptureParams,
@@ -135,10 +135,23 @@ impl CaptureScratch {
             let (x, z) = p.pixel_of(c[0], c[2]);
             (z * p.width + x) as usize
         };
+        // The cell of every particle, in parallel (u32::MAX: not binned); 4 bytes a
+        // particle until the rows are filled.
+        let mut cell: Vec<u32> = Vec::new();
+        (0..n)
+            .into_par_iter()
+            .map(|i| {
+                if keep(i) {
+                    cell_of(pos(i)) as u32
+                } else {
+                    u32::MAX
+                }
+            })
+            .collect_into_vec(&mut cell);
         let mut row_start = vec![0u32; hgt + 1];
-        for i in 0..n {
-            if keep(i) {
-                row_start[cell_of(pos(i)) / w + 1] += 1;
+        for &c in &cell {
+            if c != u32::MAX {
+                row_start[c as usize / w + 1] += 1;
             }
         }
         for z in 0..hgt {
@@ -148,17 +161,17 @@ impl CaptureScratch {
         self.slots.clear();
         self.slots.resize(kept, Slot::default());
         let mut cursor = row_start[..hgt].to_vec();
-        for i in 0..n {
-            if keep(i) {
-                let c = pos(i);
-                let k = &mut cursor[cell_of(c) / w];
+        for (i, &c) in cell.iter().enumerate() {
+            if c != u32::MAX {
+                let k = &mut cursor[c as usize / w];
                 self.slots[*k as usize] = Slot {
-                    pos: c,
+                    pos: pos(i),
                     index: i as u32,
                 };
                 *k += 1;
             }
         }
+        drop(cell);
         self.start.clear();
         self.start.resize(cells + 1, 0);
         self.start[cells] = kept as u32;

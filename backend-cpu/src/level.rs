@@ -76,8 +76,8 @@ fn level4(
     out: &mut [f32],
 ) {
     use crate::simd::clamp_to;
-    use spindrift_core::features::FEATURE_MAX;
     use spindrift_core::image::EMPTY_THRESHOLD;
+    use spindrift_core::surface::FEATURE_MAX;
     use wide::{f32x4, CmpGt, CmpLt};
     let ld = |b: &[f32], j: usize| -> f32x4 {
         let a: [f32; 4] = b[j..j + 4].try_into().expect("four pixels");

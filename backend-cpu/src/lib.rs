@@ -8,13 +8,18 @@
 // Kernels index several buffers with one pixel index, as the WGSL twins do.
 #![allow(clippy::needless_range_loop)]
 
+pub mod advect;
+pub mod bin;
 mod boxsum;
 pub mod capture;
+pub mod classify;
+pub mod compact;
 pub mod diffuse;
 pub mod flip;
 pub mod guided;
 mod level;
 mod regression;
+pub mod seeding;
 mod simd;
 mod surface;
 
@@ -87,6 +92,9 @@ impl spindrift_core::traits::Backend for CpuBackend {
         dst.fill(value);
         Ok(())
     }
+    fn take_host(&self, buf: Vec<f32>) -> Result<Vec<f32>, CpuError> {
+        Ok(buf)
+    }
 }
 
 /// Floats per rayon task of a buffer copy; shorter buffers are copied on the caller's thread.
@@ -105,9 +113,9 @@ fn copy_floats(src: &[f32], dst: &mut [f32]) {
         .for_each(|(d, s)| d.copy_from_slice(s));
 }
 
-use spindrift_core::features::FeatureScales;
 use spindrift_core::level::LevelScales;
 use spindrift_core::regression::{Moments, Theta, YUpdate};
+use spindrift_core::surface::FeatureScales;
 use spindrift_core::traits::{ImageStages, Regression};
 use spindrift_core::Dims;
 

@@ -1,9 +1,9 @@
-//! Surface features (twin of `core::features` and `shaders/surface.wgsl`).
+//! Surface features (twin of `core::surface` and `shaders/surface.wgsl`).
 
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
-use spindrift_core::features::{surface_features_at, FeatureScales};
+use spindrift_core::surface::{surface_features_at, FeatureScales};
 use spindrift_core::Dims;
 
 pub(crate) fn surface_features(
@@ -74,7 +74,7 @@ const ROWS_PER_TASK: usize = 8;
 /// Pixels per SIMD step.
 const LANES: usize = 4;
 
-/// `core::features::surface_features_at` for the four interior pixels `x..x + 4` of row z
+/// `core::surface::surface_features_at` for the four interior pixels `x..x + 4` of row z
 /// (1 ≤ x, x + 4 < w, 0 < z < h − 1), the same operations in the same order lane by lane
 /// (so the same bits): the interior branch of `height_neighbourhood`, `mean_curvature`,
 /// the clamps and selects as in [`crate::simd`].
@@ -91,8 +91,8 @@ fn interior4(
     out: &mut [f32],
 ) {
     use crate::simd::clamp_to;
-    use spindrift_core::features::FEATURE_MAX;
     use spindrift_core::image::EMPTY_THRESHOLD;
+    use spindrift_core::surface::FEATURE_MAX;
     use wide::{f32x4, CmpGt, CmpLt};
     let w = dims.width as usize;
     let i = z * w + x;

@@ -115,9 +115,9 @@ pub use particles::WgpuPool;
 pub use seeding::{SlotDecision, SLOT_FLOATS};
 
 use spindrift_core::capture::{Capture, CaptureParams};
-use spindrift_core::features::FeatureScales;
 use spindrift_core::level::LevelScales;
 use spindrift_core::regression::{Moments, Theta, YUpdate};
+use spindrift_core::surface::FeatureScales;
 use spindrift_core::traits::{Backend, ImageStages, Regression};
 use spindrift_core::Dims;
 

@@ -1,4 +1,4 @@
-//! Surface features (twin of `core::features`, `backend-cpu/src/surface.rs` and
+//! Surface features (twin of `core::surface`, `backend-cpu/src/surface.rs` and
 //! `shaders/surface.wgsl`): one invocation per pixel.
 
 use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
@@ -6,7 +6,7 @@ use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
 use spindrift_core::error::check_len;
-use spindrift_core::features::FeatureScales;
+use spindrift_core::surface::FeatureScales;
 use spindrift_core::{CoreError, Dims};
 
 /// Uniform parameters of `surface::main`.

@@ -323,9 +323,9 @@ fn capture_frame_is_the_chain_of_trait_calls_in_one_submission() {
     let mut k = vec![usize::MAX; layers];
     g.capture_frame(&p, &pb, &vb, lambda, &mut act, &mut ds, &mut vs, &mut k)
         .unwrap();
+    assert!(want_k.iter().all(|&k| k > 0), "{want_k:?}");
     want_k.push(0);
     assert_eq!(k, want_k);
-    assert!(want_k.iter().all(|&k| k > 0), "{want_k:?}");
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     for l in 0..layers {
         let (mut dh, mut vh) = (vec![0.0; px], vec![0.0; 3 * px]);

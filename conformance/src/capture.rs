@@ -438,13 +438,13 @@ fn err<E: Display>(stage: &'static str) -> impl Fn(E) -> SuiteError {
     move |e| SuiteError(format!("{stage}: {e}"))
 }
 
-fn upload<B: Backend>(b: &B, data: &[f32]) -> Result<B::Buffer, B::Error> {
+pub(crate) fn upload<B: Backend>(b: &B, data: &[f32]) -> Result<B::Buffer, B::Error> {
     let mut buf = b.alloc(data.len())?;
     b.upload(&mut buf, data)?;
     Ok(buf)
 }
 
-fn download<B: Backend>(b: &B, buf: &B::Buffer) -> Result<Vec<f32>, B::Error> {
+pub(crate) fn download<B: Backend>(b: &B, buf: &B::Buffer) -> Result<Vec<f32>, B::Error> {
     let mut v = vec![0.0; b.len(buf)];
     b.download(buf, &mut v)?;
     Ok(v)
@@ -505,7 +505,7 @@ fn depth_wants<'a>(d: &'a [f64], cond: &'a [f64]) -> impl Iterator<Item = Want> 
     })
 }
 
-fn exact32(v: &[f32]) -> impl Iterator<Item = Want> + '_ {
+pub(crate) fn exact32(v: &[f32]) -> impl Iterator<Item = Want> + '_ {
     v.iter().map(|&v| {
         if is_fluid(v) {
             Want::Value {

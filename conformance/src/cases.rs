@@ -2,10 +2,10 @@
 //! ε down to 1e-30, constant images, 1×1 and 1×N images, EMPTY pixels, logits of ±1e4,
 //! μ up to 1e6, depths up to 1e6 normalised first.
 
-use spindrift_core::features::{FeatureScales, FEATURE_MAX};
 use spindrift_core::image::normalise_depth;
 use spindrift_core::level::LevelScales;
 use spindrift_core::rng::{uniform, Counter};
+use spindrift_core::surface::{FeatureScales, FEATURE_MAX};
 use spindrift_core::{Dims, EMPTY};
 
 /// A seeded stream of uniform numbers.

@@ -17,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod capture;
+pub mod capture_frame;
 pub mod cases;
 pub mod compare;
 pub mod particles;
@@ -116,6 +117,14 @@ pub const TOLERANCES: &[Tolerance] = &[
         max_ulp: 4,
         max_abs: 32.0 * U32,
         mean_abs: 0.25 * U32,
+    },
+    // The whole-frame capture against the backend's own chain of layer and peel calls:
+    // the same bits (capture_frame.rs).
+    Tolerance {
+        stage: "capture_frame",
+        max_ulp: 0,
+        max_abs: 0.0,
+        mean_abs: 0.0,
     },
     // Peel flags (0/1) and the count: exact; decisions within rounding of the threshold or
     // of a pixel edge are the backend's (counted in the printed note).
@@ -326,6 +335,12 @@ macro_rules! conformance_tests {
             $crate::check($crate::capture::peel(b, $cpu));
         }
         #[test]
+        fn capture_frame_matches_chain() {
+            let _serial = $crate::serial();
+            let Some(b) = $backend else { return };
+            $crate::check($crate::capture_frame::capture_frame(b));
+        }
+        #[test]
         fn analysis_matches_reference() {
             let _serial = $crate::serial();
             let Some(b) = $backend else { return };
@@ -380,6 +395,7 @@ mod tests {
             "capture_depth",
             "capture_velocity",
             "peel",
+            "capture_frame",
             "seed_decisions",
             "seed_candidates",
             "classify_count",

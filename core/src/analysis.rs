@@ -8,11 +8,11 @@
 //! one layer, no level analysis.
 
 use crate::error::CoreError;
-use crate::features::{FeatureScales, FEATURE_CHANNELS, VELOCITY_CHANNELS};
 use crate::image::{normalise_depth, Dims, EMPTY};
 use crate::level::{LevelScales, MAX_LAYERS};
 use crate::params::{AnalysisParams, SceneScales};
 use crate::regression::{RegressionState, SolveReport};
+use crate::surface::{FeatureScales, FEATURE_CHANNELS, VELOCITY_CHANNELS};
 use crate::traits::AnalysisBackend;
 
 /// One layer's buffers and the state it carries between frames.

@@ -295,17 +295,16 @@ impl<B: ParticleStages> DiffuseSystem<B> {
             fluid_velocities.len(),
         )?;
         let t = Clock::start();
-        if self.fluid.is_none() {
-            self.fluid = Some((b.alloc(0)?, b.alloc(0)?));
-        }
-        if let Some((x, v)) = self.fluid.as_mut() {
-            upload_into(b, x, fluid_positions)?;
-            upload_into(b, v, fluid_velocities)?;
-            b.bin_fluid(x, v, &mut self.grid)?;
-        }
-        if !self.keep {
-            // The hash holds what the steps need.
-            self.fluid = None;
+        let (mut x, mut v) = match self.fluid.take() {
+            Some(f) => f,
+            None => (b.alloc(0)?, b.alloc(0)?),
+        };
+        upload_into(b, &mut x, fluid_positions)?;
+        upload_into(b, &mut v, fluid_velocities)?;
+        b.bin_fluid(&x, &v, &mut self.grid)?;
+        if self.keep {
+            // Otherwise they go now: the hash holds what the steps need.
+            self.fluid = Some((x, v));
         }
         self.bin_ms = t.ms();
         while self.layers.len() < layers.len() {
@@ -325,12 +324,65 @@ impl<B: ParticleStages> DiffuseSystem<B> {
         Ok(())
     }
 
+    /// Bins the frame's fluid from buffers the caller holds (positions and velocities, 3
+    /// floats per particle): the fluid half of [`Self::set_frame`], for a caller whose
+    /// particles are already on the backend.
+    pub fn bin(
+        &mut self,
+        b: &B,
+        positions: &B::Buffer,
+        velocities: &B::Buffer,
+    ) -> Result<(), B::Error> {
+        self.bin_with(|grid| b.bin_fluid(positions, velocities, grid))
+    }
+
+    /// Bins the frame's fluid by `f` on the backend's hash itself (a host backend's own
+    /// binning from host slices, without an upload: the CPU's `FluidGrid::build`), timed
+    /// as the step's `bin_ms`.
+    pub fn bin_with(
+        &mut self,
+        f: impl FnOnce(&mut B::FluidGrid) -> Result<(), B::Error>,
+    ) -> Result<(), B::Error> {
+        let t = Clock::start();
+        f(&mut self.grid)?;
+        self.bin_ms = t.ms();
+        self.framed = true;
+        Ok(())
+    }
+
     /// One step of `dt` seconds against the frame of [`Self::set_frame`]: seed, classify,
     /// advect (`solids`: None for none; the domain walls always bound the particles),
     /// compact.
     pub fn step(
         &mut self,
         b: &B,
+        dt: f32,
+        solids: Option<&dyn Collider>,
+    ) -> Result<StepStats, B::Error> {
+        let layers = core::mem::take(&mut self.layers);
+        let mut views: heapless::Vec<SeedLayer<'_, B::Buffer>, MAX_LAYERS> = heapless::Vec::new();
+        for l in &layers[..self.active_layers.min(layers.len())] {
+            // At most MAX_LAYERS: set_frame checked.
+            let _ = views.push(SeedLayer {
+                depth_world: &l.depth,
+                velocity: &l.velocity,
+                y: &l.y,
+            });
+        }
+        let r = self.step_with(b, &views, dt, solids);
+        drop(views);
+        self.layers = layers;
+        r
+    }
+
+    /// [`Self::step`] with the frame's layers given by the caller (surface first, at most
+    /// [`MAX_LAYERS`], each of the projected grid's size: a backend checks them), after
+    /// [`Self::bin`] or [`Self::bin_with`]: for a caller whose layers are already buffers
+    /// of the backend (on the CPU, the host vectors of the capture and the analysis).
+    pub fn step_with(
+        &mut self,
+        b: &B,
+        layers: &[SeedLayer<'_, B::Buffer>],
         dt: f32,
         solids: Option<&dyn Collider>,
     ) -> Result<StepStats, B::Error> {
@@ -359,17 +411,15 @@ impl<B: ParticleStages> DiffuseSystem<B> {
         st.timings.bin_ms = core::mem::take(&mut self.bin_ms);
 
         let t = Clock::start();
-        let mut views: heapless::Vec<SeedLayer<'_, B::Buffer>, MAX_LAYERS> = heapless::Vec::new();
-        for l in &self.layers[..self.active_layers] {
-            // At most MAX_LAYERS: set_frame checked.
-            let _ = views.push(SeedLayer {
-                depth_world: &l.depth,
-                velocity: &l.velocity,
-                y: &l.y,
-            });
+        if layers.len() > MAX_LAYERS {
+            return Err(CoreError::Capacity {
+                what: "depth layers",
+                capacity: MAX_LAYERS,
+            }
+            .into());
         }
         let before = b.pool_len(&self.pool);
-        let rep = b.seed(&ctx, &views, &self.grid, &s.classify, &mut self.pool)?;
+        let rep = b.seed(&ctx, layers, &self.grid, &s.classify, &mut self.pool)?;
         let after = b.pool_len(&self.pool);
         self.tags.born(after.saturating_sub(before));
         (st.seeded, st.dropped_seeds, st.saturated_slots) =
@@ -434,7 +484,7 @@ impl<B: ParticleStages> DiffuseSystem<B> {
     }
 
     /// Ends the frame: without [`Self::keep_buffers`], frees the layers' buffers (a step
-    /// needs a new [`Self::set_frame`] after this either way).
+    /// needs a new [`Self::set_frame`] or [`Self::bin`] after this either way).
     pub fn end_frame(&mut self) {
         if !self.keep {
             self.layers.clear();

@@ -13,8 +13,8 @@
 //!
 //! All depths are world lengths here (normalised depth × depth scale).
 
-use crate::features::clamp_feature;
 use crate::image::is_fluid;
+use crate::surface::clamp_feature;
 
 /// Largest number of layers (#D) the fixed-size structures hold.
 pub const MAX_LAYERS: usize = 8;

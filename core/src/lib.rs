@@ -6,7 +6,7 @@
 //!
 //! * [`guided`] — the guided filter (eq. 4–8) on clipped windows, with box sums whose cost
 //!   does not depend on the radius, and the multi-scale detail feature.
-//! * [`features`] — the surface features x1 (detail), x2 (mean curvature), x3 (velocity
+//! * [`surface`] — the surface features x1 (detail), x2 (mean curvature), x3 (velocity
 //!   change), dimensionless by fixed scene scales.
 //! * [`regression`] — the logistic model, the cost `E = E_s + μ·E_t` (eq. 9, 10), the
 //!   gradient updates (eq. 11, 12), the exact y minimiser, a Newton θ step and the solver
@@ -77,13 +77,15 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod advect;
 pub mod analysis;
+pub mod bin;
 pub mod capture;
+pub mod classify;
 pub mod diffuse;
 #[cfg(feature = "alloc")]
 pub mod diffuse_system;
 pub mod error;
-pub mod features;
 pub mod flip;
 pub mod guided;
 pub mod image;
@@ -98,6 +100,7 @@ pub mod reference;
 pub mod regression;
 pub mod rng;
 pub mod seeding;
+pub mod surface;
 #[cfg(feature = "alloc")]
 pub mod tags;
 pub mod traits;

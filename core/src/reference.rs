@@ -5,13 +5,13 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
-use crate::features::{x1_detail, x2_curvature, x3_velocity_change, FeatureScales};
 use crate::image::Dims;
 use crate::params::AnalysisParams;
 use crate::regression::{
     moment_term, objective_anchored, solve, solve_spd4, update_y_pixel, Moments, RegressionKernels,
     RegressionState, SolveReport, YUpdate,
 };
+use crate::surface::{x1_detail, x2_curvature, x3_velocity_change, FeatureScales};
 
 /// True where a reference depth value is fluid (finite and below the EMPTY threshold).
 #[inline]

@@ -15,13 +15,13 @@
 //! conformance crate compares any other backend with it and with [`crate::reference`].
 
 use crate::error::{CoreError, Error};
-use crate::features::FeatureScales;
 use crate::image::Dims;
 use crate::level::LevelScales;
 use crate::params::AnalysisParams;
 use crate::regression::{
     solve, Moments, RegressionKernels, RegressionState, SolveReport, Theta, YUpdate,
 };
+use crate::surface::FeatureScales;
 
 /// Buffers: allocation and transfers. Every other trait builds on this one.
 pub trait Backend {
@@ -43,6 +43,15 @@ pub trait Backend {
     fn copy(&self, src: &Self::Buffer, dst: &mut Self::Buffer) -> Result<(), Self::Error>;
     /// Sets every element to `value`.
     fn fill(&self, dst: &mut Self::Buffer, value: f32) -> Result<(), Self::Error>;
+    /// The buffer's contents in host memory, the buffer consumed: a download into a new
+    /// vector by default; a backend whose buffers are host vectors returns the buffer
+    /// itself (no copy).
+    #[cfg(feature = "alloc")]
+    fn take_host(&self, buf: Self::Buffer) -> Result<alloc::vec::Vec<f32>, Self::Error> {
+        let mut v = alloc::vec![0.0; self.len(&buf)];
+        self.download(&buf, &mut v)?;
+        Ok(v)
+    }
 }
 
 /// Per-pixel image stages of the space and level analyses.
@@ -58,7 +67,7 @@ pub trait ImageStages: Backend {
         out: &mut Self::Buffer,
     ) -> Result<(), Self::Error>;
 
-    /// Surface features ([`crate::features::surface_features_at`]) into a 4-channel buffer.
+    /// Surface features ([`crate::surface::surface_features_at`]) into a 4-channel buffer.
     /// `velocity` is `(current, previous)` 4-channel velocity buffers, or `None` to skip x3.
     #[allow(clippy::too_many_arguments)]
     fn surface_features(

@@ -22,15 +22,15 @@
 //! ```
 #![warn(missing_docs)]
 
-use spindrift_core::features::FeatureScales;
 use spindrift_core::image::{normalise_depth, Dims};
 use spindrift_core::level::LevelScales;
 use spindrift_core::params::{AnalysisParams, SceneScales};
 use spindrift_core::reference::{fluid, guided_filter, regress, surface_features};
 use spindrift_core::regression::RegressionState;
+use spindrift_core::surface::FeatureScales;
 
 fn clamp_feature(v: f64) -> f64 {
-    spindrift_core::features::clamp_feature(v)
+    spindrift_core::surface::clamp_feature(v)
 }
 
 /// Level features of layer `l ≥ 1` of one pixel: `depth[k]` normalised, `vel[k]` 4-channel.
@@ -107,7 +107,7 @@ pub fn level_features(
 /// proportional to (at least 1): for x2, the size of the mean curvature's terms
 /// `((1 + h_z²)|h_xx| + 2|h_x h_z h_xz| + (1 + h_x²)|h_zz|) / (2 g^{3/2})·d_p`, which cancel
 /// on a rough surface; 1 for x1, x3 and the valid flag (no cancellation beyond the inputs').
-/// `depth` is the field the curvature is taken of (q_2, as in `core::features`).
+/// `depth` is the field the curvature is taken of (q_2, as in `core::surface`).
 pub fn surface_feature_scales(dims: Dims, depth: &[f64], s: &FeatureScales) -> Vec<f64> {
     let (w, h) = (dims.width as usize, dims.height as usize);
     let mut out = vec![1.0; 4 * w * h];

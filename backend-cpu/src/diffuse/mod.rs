@@ -36,10 +36,15 @@
 //!     .unwrap();
 //! # let _ = stats; Ok(()) }
 //! ```
-//! One [`DiffuseSystem::step`] runs, in order: the fluid hash ([`grid`]), seeding
+//! One [`DiffuseSystem::step`] runs, in order: the fluid hash ([`bin`]), seeding
 //! ([`seeding`]), classification ([`classify`]), advection ([`advect`]) and compaction
-//! ([`pool`]); [`StepStats`] reports the counts of `stats.jsonl` (`diffuse`,
-//! `dropped_seeds`) and the milliseconds of the `dp` stage.
+//! ([`compact`], with the pool); [`StepStats`] reports the counts of `stats.jsonl` (`diffuse`,
+//! `dropped_seeds`) and the milliseconds of the `dp` stage. The loop is the core's one
+//! driver, `spindrift_core::diffuse_system::DiffuseSystem`, over the CPU backend's
+//! [`ParticleStages`] (the GPU runs the same driver over its own); this type adds the
+//! scene's configuration and host views of the pool. A pipeline that runs frames of
+//! substeps calls the driver itself ([`DiffuseSystem::driver_mut`]: `set_frame` once,
+//! `step` per substep), as `spindrift-pipeline` does.
 //!
 //! Everything is in scene units, so a scene scaled in size (same cell count, Froude
 //! scaling of time) gives the same particles at equal dimensionless time: rates per τ =
@@ -47,19 +52,16 @@
 //! explains why the emitted amount depends neither on the step nor on the scale).
 //!
 //! ## For implementors
-//! The same stages are reachable through [`spindrift_core::particles::ParticleStages`] on
-//! [`CpuBackend`]; a test checks that both paths give the same bytes.
+//! [`ParticleStages`] on [`CpuBackend`] is what the driver calls: the pool is host memory
+//! ([`ParticleStages::host_pool`]), the classification's sort buffers live in the pool.
 
-pub mod advect;
-pub mod classify;
-pub mod grid;
 pub mod ply;
-pub mod pool;
-pub mod seeding;
 
-pub use grid::FluidGrid;
+pub use crate::{advect, bin, classify, compact, seeding};
+
+pub use bin::FluidGrid;
+pub use compact::DiffusePool;
 pub use ply::{ply_file_name, ply_header, to_up, write_ply, PlyOptions, PLY_VERTEX_BYTES};
-pub use pool::DiffusePool;
 pub use spindrift_core::diffuse::{Class, ClassThresholds};
 pub use spindrift_core::particles::{
     Aabb, ClassCounts, Collider, DiffuseParticle, DragModel, NoSolids, SeedReport, SphereCollider,

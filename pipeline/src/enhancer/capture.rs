@@ -134,16 +134,33 @@ where
             b.velocities = c.alloc(0).map_err(e)?;
             b.active = c.alloc(0).map_err(e)?;
         }
+        // Kept buffers are read back; the others are handed over (no copy where they are
+        // host memory).
+        let (depths, velocity) = if self.keep {
+            let down = |x: &C::Buffer| {
+                let mut h = vec![0.0; c.len(x)];
+                c.download(x, &mut h).map(|_| h)
+            };
+            let d = b.depths.iter().map(down).collect::<Result<Vec<_>, _>>();
+            let v = b.velocity.iter().map(down).collect::<Result<Vec<_>, _>>();
+            (d.map_err(e)?, v.map_err(e)?)
+        } else {
+            let into = |x: C::Buffer| c.take_host(x);
+            let d = std::mem::take(&mut b.depths).into_iter().map(into);
+            let v = std::mem::take(&mut b.velocity).into_iter().map(into);
+            (
+                d.collect::<Result<Vec<_>, _>>().map_err(e)?,
+                v.collect::<Result<Vec<_>, _>>().map_err(e)?,
+            )
+        };
         let mut out = Vec::with_capacity(layers);
         let mut active = n;
-        for ((d, v), k) in b.depths.iter().zip(&b.velocity).zip(&peeled) {
+        for ((depth, velocity), k) in depths.into_iter().zip(velocity).zip(&peeled) {
             let mut layer = LayerCapture {
-                depth: vec![0.0; npx],
-                velocity: vec![0.0; 3 * npx],
+                depth,
+                velocity,
                 particles: active,
             };
-            c.download(d, &mut layer.depth).map_err(e)?;
-            c.download(v, &mut layer.velocity).map_err(e)?;
             for (d, v) in layer
                 .depth
                 .iter_mut()

@@ -4,12 +4,15 @@
 
 use super::DiffuseCounts;
 use crate::Error;
-use spindrift_core::diffuse_system::DiffuseSystem;
+use glam::Vec3;
+use spindrift_core::diffuse_system::{DiffuseSystem, StepStats};
+use spindrift_core::error::check_len;
 use spindrift_core::particles::ParticleStages;
+use spindrift_core::seeding::SeedLayer;
 use spindrift_cpu::diffuse::{
-    ClassCounts, Collider, DiffuseConfig, DiffuseParticle, DiffuseTags, LayerView, SceneGeometry,
+    ClassCounts, Collider, DiffuseConfig, DiffuseParticle, DiffuseTags, SceneGeometry,
 };
-use spindrift_cpu::CpuBackend;
+use spindrift_cpu::{CpuBackend, CpuError};
 
 /// One frame of the diffuse stage: the fluid the particles sample, the analysed layers they
 /// are seeded from, the frame's length and the solids.
@@ -19,8 +22,9 @@ pub struct DiffuseFrame<'a> {
     pub positions: &'a [[f32; 3]],
     /// Fluid particle velocities.
     pub velocities: &'a [[f32; 3]],
-    /// The analysed layers, surface first.
-    pub layers: &'a [LayerView<'a>],
+    /// The analysed layers, surface first (host vectors: the CPU stage reads them in
+    /// place, the GPU's uploads them).
+    pub layers: &'a [SeedLayer<'a, Vec<f32>>],
     /// 1/fps, seconds.
     pub frame_dt: f32,
     /// The solids (None: none; the domain walls always bound the particles).
@@ -114,21 +118,21 @@ where
         &self.sys
     }
 
-    /// One frame on `d` ([`DiffuseStage::frame`]).
-    pub fn run(&mut self, d: &D, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats, Error> {
-        self.sys.set_frame(
-            d,
-            bytemuck::cast_slice(f.positions),
-            bytemuck::cast_slice(f.velocities),
-            f.layers,
-        )?;
+    /// One frame on `d` ([`DiffuseStage::frame`]), after its input is on `d`: the fluid
+    /// binned, `step(dt)` the driver's step with the frame's layers.
+    fn run(
+        &mut self,
+        d: &D,
+        f: &DiffuseFrame<'_>,
+        mut step: impl FnMut(&mut DiffuseSystem<D>, f32) -> Result<StepStats, D::Error>,
+    ) -> Result<DiffuseFrameStats, Error> {
         let (n, dt) = diffuse_substeps(f.frame_dt, self.sys.max_invariant_dt());
         let mut out = DiffuseFrameStats {
             steps: n,
             ..DiffuseFrameStats::default()
         };
         for _ in 0..n {
-            let r = self.sys.step(d, dt, f.solids)?;
+            let r = step(&mut self.sys, dt)?;
             out.dropped_seeds += r.dropped_seeds as u64;
             out.born = add_counts(out.born, r.seeded_per_class);
             if let Some(s) = r.seeded_position_sum {
@@ -169,8 +173,15 @@ impl CpuDiffuse {
 }
 
 impl<B> DiffuseStage<B> for CpuDiffuse {
+    /// The fluid binned from the host slices and the layers read in place: no copy.
     fn frame(&mut self, _backend: &B, f: &DiffuseFrame<'_>) -> Result<DiffuseFrameStats, Error> {
-        self.run(&CpuBackend::new(), f)
+        let (x, v) = (f.positions, f.velocities);
+        check_len("fluid velocities", x.len(), v.len()).map_err(CpuError::from)?;
+        self.sys
+            .bin_with(|grid| grid.build(x.len(), |i| Vec3::from(x[i]), |i| Vec3::from(v[i])))?;
+        let cpu = CpuBackend::new();
+        let solids = f.solids;
+        self.run(&cpu, f, |sys, dt| sys.step_with(&cpu, f.layers, dt, solids))
     }
     fn particles(&self) -> &[DiffuseParticle] {
         self.particles_on(&CpuBackend::new())
@@ -210,7 +221,23 @@ impl DiffuseStage<spindrift_wgpu::WgpuBackend> for WgpuDiffuse {
         g: &spindrift_wgpu::WgpuBackend,
         f: &DiffuseFrame<'_>,
     ) -> Result<DiffuseFrameStats, Error> {
-        self.run(g, f)
+        let views: Vec<spindrift_cpu::diffuse::LayerView<'_>> = f
+            .layers
+            .iter()
+            .map(|l| spindrift_cpu::diffuse::LayerView {
+                depth_world: l.depth_world,
+                velocity: l.velocity,
+                y: l.y,
+            })
+            .collect();
+        self.sys.set_frame(
+            g,
+            bytemuck::cast_slice(f.positions),
+            bytemuck::cast_slice(f.velocities),
+            &views,
+        )?;
+        let solids = f.solids;
+        self.run(g, f, |sys, dt| sys.step(g, dt, solids))
     }
     fn particles(&self) -> &[DiffuseParticle] {
         self.sys.particles()

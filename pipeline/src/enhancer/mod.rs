@@ -45,11 +45,12 @@ use crate::Error;
 use serde::Serialize;
 use spindrift_core::analysis::Analyzer;
 use spindrift_core::capture::CaptureParams;
+use spindrift_core::seeding::SeedLayer;
 use spindrift_core::traits::AnalysisBackend;
 use spindrift_core::{AnalysisParams, SceneScales};
 use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
-    Collider, DiffuseConfig, DiffuseParticle, DiffuseTags, LayerView, SceneGeometry,
+    Collider, DiffuseConfig, DiffuseParticle, DiffuseTags, SceneGeometry,
 };
 use std::time::Instant;
 
@@ -279,10 +280,10 @@ where
         let mut born_centroid = None;
         if let Some(sys) = self.diffuse.as_mut() {
             let clock = Instant::now();
-            let views: Vec<LayerView<'_>> = layers
+            let views: Vec<SeedLayer<'_, Vec<f32>>> = layers
                 .iter()
                 .zip(&y)
-                .map(|(l, y)| LayerView {
+                .map(|(l, y)| SeedLayer {
                     depth_world: &l.depth,
                     velocity: &l.velocity,
                     y,

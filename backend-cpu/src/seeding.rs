@@ -1,11 +1,11 @@
-//! Seeding on the CPU (twin of `core::seeding` and a future `shaders/seeding.wgsl`): one
+//! Seeding on the CPU (twin of `core::seeding` and `backend-wgpu/shaders/seeding.wgsl`): one
 //! task per row of projected-grid nodes, each node's `n_seed` slots by
 //! [`seed_slot`], candidates classified at birth against the fluid hash, seeds collected
 //! per row and appended in row order — node order, slot order within a node — whatever
 //! the thread count.
 
-use super::grid::FluidGrid;
-use super::pool::DiffusePool;
+use crate::bin::FluidGrid;
+use crate::compact::DiffusePool;
 use crate::CpuError;
 use rayon::prelude::*;
 use spindrift_core::diffuse::classify;

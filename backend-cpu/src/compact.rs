@@ -1,4 +1,4 @@
-//! The particle pool of paper §6.4: a fixed capacity `n_seed·n_node + n_max` allocated
+//! Compaction and the particle pool of paper §6.4 (twin of `backend-wgpu/shaders/compact.wgsl`): a fixed capacity `n_seed·n_node + n_max` allocated
 //! once, the living particles at the front, seeds appended after them.
 //!
 //! Guarantees: the pool never holds more than its capacity (a seed that does not fit is
@@ -6,7 +6,7 @@
 //! compaction is the paper's partition made stable — living particles keep their relative
 //! order, so a seeded run repeats bit for bit.
 
-use super::classify::ClassifyScratch;
+use crate::classify::ClassifyScratch;
 use crate::CpuError;
 use spindrift_core::particles::DiffuseParticle;
 use spindrift_core::CoreError;

@@ -1,5 +1,5 @@
-//! Advection on the CPU (twin of `core::particles::advect_and_collide` and a future
-//! `shaders/advect.wgsl`): one independent update per particle.
+//! Advection on the CPU (twin of `core::particles::advect_and_collide` and
+//! `backend-wgpu/shaders/advect.wgsl`): one independent update per particle.
 
 use crate::CpuError;
 use rayon::prelude::*;

@@ -1,4 +1,4 @@
-//! The spatial hash of the fluid particles: a uniform grid ([`HashGridSpec`]) filled by a
+//! Bin: the spatial hash of the fluid particles (twin of `backend-wgpu/shaders/bin.wgsl`): a uniform grid ([`HashGridSpec`]) filled by a
 //! counting sort by cell, queried over the cells a sphere of the search radius touches.
 //!
 //! Why its own grid rather than the FLIP grid: the search wants cells sized to the

@@ -1,5 +1,5 @@
-//! Classification on the CPU (twin of `core::particles` and a future
-//! `shaders/classify.wgsl`): per particle, the fluid-neighbour count and the
+//! Classification on the CPU (twin of `core::particles` and
+//! `backend-wgpu/shaders/classify.wgsl`): per particle, the fluid-neighbour count and the
 //! kernel-weighted fluid velocity from the hash grid, then [`classify`].
 //!
 //! The queries run in the order of the particles' cells (a counting sort of the pool by
@@ -7,7 +7,7 @@
 //! each particle's result depends only on its own position, so the order changes nothing
 //! but the speed.
 
-use super::grid::{clone_atomics, counting_sort_by, FluidGrid, SortScratch};
+use crate::bin::{clone_atomics, counting_sort_by, FluidGrid, SortScratch};
 use crate::CpuError;
 use rayon::prelude::*;
 use spindrift_core::diffuse::classify;
