@@ -26,6 +26,9 @@
 //! [`Capture::capture_frame`] on [`CpuBackend`] runs the whole sequence of `#D` layers over
 //! one binning (what the pipeline calls); [`capture_frame`] is its host twin over slices;
 //! [`peel`] is the peel test over a flat list of particles.
+//!
+//! (Over 600 lines by a few: the cells, the depth, velocity and peel passes over them, and
+//! the host and trait entry points, which share the cells' invariants stated above.)
 
 use crate::{CpuBackend, CpuError};
 use rayon::prelude::*;
@@ -628,14 +631,12 @@ impl Capture for CpuBackend {
         if depths.is_empty() {
             return Ok(());
         }
-        let pos = |i: usize| [positions[3 * i], positions[3 * i + 1], positions[3 * i + 2]];
-        let vel = |i: usize| {
-            [
-                velocities[3 * i],
-                velocities[3 * i + 1],
-                velocities[3 * i + 2],
-            ]
-        };
+        // As triples (the lengths are checked multiples of 3): one bounds check a gather.
+        let (p3, v3): (&[[f32; 3]], &[[f32; 3]]) = (
+            bytemuck::cast_slice(&positions[..3 * n]),
+            bytemuck::cast_slice(&velocities[..3 * n]),
+        );
+        let (pos, vel) = (|i: usize| p3[i], |i: usize| v3[i]);
         // Binned once for the frame, the active particles only; the cells' lists are
         // freed when the frame ends.
         let mut bins = CaptureScratch::default();

@@ -3,7 +3,7 @@
 use crate::CpuError;
 use rayon::prelude::*;
 use spindrift_core::error::check_len;
-use spindrift_core::level::{blend, check_level_args, level_features_at, LevelScales, MAX_LAYERS};
+use spindrift_core::level::{check_level_args, level_features_at, LevelScales, MAX_LAYERS};
 use spindrift_core::Dims;
 
 pub(crate) fn level_features(
@@ -144,7 +144,7 @@ fn level4(
 /// Rows per rayon task of the per-pixel kernels.
 const ROWS_PER_TASK: usize = 8;
 
-pub(crate) fn blend_layer(
+pub(crate) fn blend(
     dims: Dims,
     layer: usize,
     y1: &[f32],
@@ -167,10 +167,15 @@ pub(crate) fn blend_layer(
             for (k, o) in o.iter_mut().enumerate() {
                 let i = i0 + k;
                 *o = match level {
-                    Some((y2, f)) => {
-                        blend(layer, y1[i], y2[i], f[4 * i + 3] > 0.0, omega[0], omega[1])
-                    }
-                    None => blend(0, y1[i], 0.0, false, omega[0], omega[1]),
+                    Some((y2, f)) => spindrift_core::level::blend(
+                        layer,
+                        y1[i],
+                        y2[i],
+                        f[4 * i + 3] > 0.0,
+                        omega[0],
+                        omega[1],
+                    ),
+                    None => spindrift_core::level::blend(0, y1[i], 0.0, false, omega[0], omega[1]),
                 };
             }
         });

@@ -92,6 +92,9 @@ impl spindrift_core::traits::Backend for CpuBackend {
         dst.fill(value);
         Ok(())
     }
+    fn host_buffer(&self, host: Vec<f32>) -> Result<Vec<f32>, CpuError> {
+        Ok(host)
+    }
     fn take_host(&self, buf: Vec<f32>) -> Result<Vec<f32>, CpuError> {
         Ok(buf)
     }
@@ -174,7 +177,7 @@ impl ImageStages for CpuBackend {
         omega: [f32; 2],
         out: &mut Vec<f32>,
     ) -> Result<(), CpuError> {
-        level::blend_layer(
+        level::blend(
             dims,
             layer,
             y1,

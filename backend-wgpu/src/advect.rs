@@ -152,7 +152,7 @@ impl WgpuBackend {
     }
 
     /// `ParticleStages::advect`.
-    pub(crate) fn advect_pool(
+    pub(crate) fn advect(
         &self,
         params: &AdvectParams,
         dt: f32,

@@ -240,7 +240,7 @@ pub(crate) fn record_queries(
 
 impl WgpuBackend {
     /// `ParticleStages::alloc_fluid_grid`.
-    pub(crate) fn alloc_grid(
+    pub(crate) fn alloc_fluid_grid(
         &self,
         domain: &Aabb,
         radius: f32,
@@ -285,7 +285,7 @@ impl WgpuBackend {
     }
 
     /// `ParticleStages::bin_fluid`.
-    pub(crate) fn bin(
+    pub(crate) fn bin_fluid(
         &self,
         positions: &WgpuBuffer,
         velocities: &WgpuBuffer,

@@ -274,7 +274,7 @@ fn record_peel(
 }
 
 impl WgpuBackend {
-    pub(crate) fn capture(
+    pub(crate) fn capture_layer(
         &self,
         params: &CaptureParams,
         positions: &WgpuBuffer,
@@ -311,7 +311,7 @@ impl WgpuBackend {
         rec.submit()
     }
 
-    pub(crate) fn peel_layer(
+    pub(crate) fn peel(
         &self,
         params: &CaptureParams,
         positions: &WgpuBuffer,

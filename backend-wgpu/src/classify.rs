@@ -66,7 +66,7 @@ pub(crate) struct Scratch {
 
 impl WgpuBackend {
     /// `ParticleStages::classify`.
-    pub(crate) fn classify_pool(
+    pub(crate) fn classify(
         &self,
         grid: &WgpuFluidGrid,
         params: &ClassifyParams,

@@ -117,7 +117,7 @@ fn too_large() -> CoreError {
 }
 
 impl WgpuBackend {
-    pub(crate) fn guided(
+    pub(crate) fn guided_filter(
         &self,
         dims: Dims,
         input: &WgpuBuffer,

@@ -88,7 +88,7 @@ fn pixels(dims: Dims) -> Result<u32, CoreError> {
 }
 
 impl WgpuBackend {
-    pub(crate) fn level(
+    pub(crate) fn level_features(
         &self,
         dims: Dims,
         layer: usize,
@@ -143,7 +143,7 @@ impl WgpuBackend {
         rec.submit()
     }
 
-    pub(crate) fn blend_layer(
+    pub(crate) fn blend(
         &self,
         dims: Dims,
         layer: usize,

@@ -209,6 +209,9 @@ impl Backend for WgpuBackend {
     }
 }
 
+// The trait impls below call the stage files' methods of the same names
+// (`WgpuBackend::guided_filter` in guided.rs, …): a path to an inherent method is
+// resolved before the trait's, so these are calls into the stage files, not recursion.
 impl ImageStages for WgpuBackend {
     fn guided_filter(
         &self,
@@ -218,7 +221,7 @@ impl ImageStages for WgpuBackend {
         eps: f32,
         out: &mut WgpuBuffer,
     ) -> Result<(), WgpuError> {
-        self.guided(dims, input, radius, eps, out)
+        WgpuBackend::guided_filter(self, dims, input, radius, eps, out)
     }
 
     fn surface_features(
@@ -230,7 +233,7 @@ impl ImageStages for WgpuBackend {
         scales: &FeatureScales,
         out: &mut WgpuBuffer,
     ) -> Result<(), WgpuError> {
-        self.surface(dims, depth, q, velocity, scales, out)
+        WgpuBackend::surface_features(self, dims, depth, q, velocity, scales, out)
     }
 
     fn level_features(
@@ -242,7 +245,7 @@ impl ImageStages for WgpuBackend {
         scales: &LevelScales,
         out: &mut WgpuBuffer,
     ) -> Result<(), WgpuError> {
-        self.level(dims, layer, depths, velocities, scales, out)
+        WgpuBackend::level_features(self, dims, layer, depths, velocities, scales, out)
     }
 
     fn blend(
@@ -254,7 +257,7 @@ impl ImageStages for WgpuBackend {
         omega: [f32; 2],
         out: &mut WgpuBuffer,
     ) -> Result<(), WgpuError> {
-        self.blend_layer(dims, layer, y1, level, omega, out)
+        WgpuBackend::blend(self, dims, layer, y1, level, omega, out)
     }
 }
 
@@ -268,7 +271,7 @@ impl Regression for WgpuBackend {
         intercept: bool,
         hessian: bool,
     ) -> Result<Moments<f32>, WgpuError> {
-        self.moments(dims, features, y, theta, intercept, hessian)
+        WgpuBackend::logistic_moments(self, dims, features, y, theta, intercept, hessian)
     }
 
     fn update_y(
@@ -281,7 +284,7 @@ impl Regression for WgpuBackend {
         step: YUpdate<f32>,
         y: &mut WgpuBuffer,
     ) -> Result<f32, WgpuError> {
-        self.update(dims, features, y_prev, theta, intercept, step, y)
+        WgpuBackend::update_y(self, dims, features, y_prev, theta, intercept, step, y)
     }
 }
 
@@ -295,7 +298,7 @@ impl Capture for WgpuBackend {
         depth: &mut WgpuBuffer,
         velocity: &mut WgpuBuffer,
     ) -> Result<(), WgpuError> {
-        self.capture(params, positions, velocities, active, depth, velocity)
+        WgpuBackend::capture_layer(self, params, positions, velocities, active, depth, velocity)
     }
 
     fn peel(
@@ -306,7 +309,7 @@ impl Capture for WgpuBackend {
         lambda: f32,
         active: &mut WgpuBuffer,
     ) -> Result<usize, WgpuError> {
-        self.peel_layer(params, positions, depth, lambda, active)
+        WgpuBackend::peel(self, params, positions, depth, lambda, active)
     }
 
     fn capture_frame(

@@ -160,7 +160,7 @@ impl ParticleStages for WgpuBackend {
     }
 
     fn alloc_fluid_grid(&self, domain: &Aabb, radius: f32) -> Result<WgpuFluidGrid, WgpuError> {
-        self.alloc_grid(domain, radius)
+        WgpuBackend::alloc_fluid_grid(self, domain, radius)
     }
 
     fn bin_fluid(
@@ -169,7 +169,7 @@ impl ParticleStages for WgpuBackend {
         velocities: &WgpuBuffer,
         grid: &mut WgpuFluidGrid,
     ) -> Result<(), WgpuError> {
-        self.bin(positions, velocities, grid)
+        WgpuBackend::bin_fluid(self, positions, velocities, grid)
     }
 
     fn seed(
@@ -180,7 +180,7 @@ impl ParticleStages for WgpuBackend {
         classify: &ClassifyParams,
         pool: &mut WgpuPool,
     ) -> Result<SeedReport, WgpuError> {
-        self.seed_pool(ctx, layers, grid, classify, pool)
+        WgpuBackend::seed(self, ctx, layers, grid, classify, pool)
     }
 
     fn classify(
@@ -190,7 +190,7 @@ impl ParticleStages for WgpuBackend {
         pool: &mut WgpuPool,
         samples: &mut WgpuBuffer,
     ) -> Result<ClassCounts, WgpuError> {
-        self.classify_pool(grid, params, pool, samples)
+        WgpuBackend::classify(self, grid, params, pool, samples)
     }
 
     fn advect(
@@ -204,7 +204,7 @@ impl ParticleStages for WgpuBackend {
         if solid.is_empty() {
             return self.advect_without_solids(params, dt, samples, pool);
         }
-        self.advect_pool(params, dt, samples, solid, pool)
+        WgpuBackend::advect(self, params, dt, samples, solid, pool)
     }
 
     fn compact(&self, pool: &mut WgpuPool) -> Result<u32, WgpuError> {

@@ -116,7 +116,7 @@ fn pixels(dims: Dims) -> Result<u32, CoreError> {
 }
 
 impl WgpuBackend {
-    pub(crate) fn moments(
+    pub(crate) fn logistic_moments(
         &self,
         dims: Dims,
         features: &WgpuBuffer,
@@ -160,7 +160,7 @@ impl WgpuBackend {
     }
 
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn update(
+    pub(crate) fn update_y(
         &self,
         dims: Dims,
         features: &WgpuBuffer,

@@ -279,7 +279,7 @@ impl WgpuBackend {
 
     /// `ParticleStages::seed`: [`Self::seed_slots`], then the classification at birth and
     /// the append (module docs).
-    pub(crate) fn seed_pool(
+    pub(crate) fn seed(
         &self,
         ctx: &SeedContext,
         layers: &[SeedLayer<'_, WgpuBuffer>],

@@ -72,7 +72,7 @@ pub(crate) struct Scratch {
 }
 
 impl WgpuBackend {
-    pub(crate) fn surface(
+    pub(crate) fn surface_features(
         &self,
         dims: Dims,
         depth: &WgpuBuffer,

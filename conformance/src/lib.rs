@@ -16,9 +16,12 @@
 //! `SKIP: no GPU adapter (…)` and return.
 #![warn(missing_docs)]
 
+pub mod advect;
 pub mod capture;
 pub mod capture_frame;
 pub mod cases;
+pub mod classify;
+pub mod compact;
 pub mod compare;
 pub mod particles;
 /// The float64 oracles of the level features, the blend and the whole analysis: the

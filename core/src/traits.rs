@@ -43,6 +43,14 @@ pub trait Backend {
     fn copy(&self, src: &Self::Buffer, dst: &mut Self::Buffer) -> Result<(), Self::Error>;
     /// Sets every element to `value`.
     fn fill(&self, dst: &mut Self::Buffer, value: f32) -> Result<(), Self::Error>;
+    /// A buffer holding `host`, the vector consumed: an allocation and an upload by
+    /// default; a backend whose buffers are host vectors takes the vector itself (no copy).
+    #[cfg(feature = "alloc")]
+    fn host_buffer(&self, host: alloc::vec::Vec<f32>) -> Result<Self::Buffer, Self::Error> {
+        let mut b = self.alloc(host.len())?;
+        self.upload(&mut b, &host)?;
+        Ok(b)
+    }
     /// The buffer's contents in host memory, the buffer consumed: a download into a new
     /// vector by default; a backend whose buffers are host vectors returns the buffer
     /// itself (no copy).

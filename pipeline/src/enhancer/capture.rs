@@ -27,33 +27,24 @@ pub trait FrameCapture<B>: Send {
 /// The capture of a frame on a backend `C`: the particles uploaded, one
 /// `Capture::capture_frame` (every layer and peel), the layers read back in the host
 /// convention of [`LayerCapture`] (+∞ depth and zero velocity where no fluid; the trait's
-/// buffers hold the finite sentinel `EMPTY`). The device buffers are kept between frames
-/// while the sizes stay; `keep_buffers(false)` frees them after each frame instead (the
-/// CPU's default: there a buffer is host memory, and an upload a copy).
+/// buffers hold the finite sentinel `EMPTY`). Two policies ([`Self::new`]): the particle
+/// buffers are kept between frames while the count stays (or freed after each frame), and
+/// the layer buffers are kept and read back (a device's) or handed over as the frame's
+/// host layers (a host backend's: no copy, new buffers next frame).
 pub struct BackendCapture<C: Capture> {
-    bufs: Option<Buffers<C>>,
-    keep: bool,
-}
-
-struct Buffers<C: Capture> {
-    particles: usize,
-    pixels: usize,
-    positions: C::Buffer,
-    velocities: C::Buffer,
-    active: C::Buffer,
-    depths: Vec<C::Buffer>,
-    velocity: Vec<C::Buffer>,
+    particles: Option<(usize, [C::Buffer; 3])>,
+    layers: Vec<(C::Buffer, C::Buffer)>,
+    keep_particles: bool,
+    keep_layers: bool,
 }
 
 impl<C: Capture> std::fmt::Debug for BackendCapture<C> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let sizes = self
-            .bufs
-            .as_ref()
-            .map(|b| (b.particles, b.pixels, b.depths.len()));
         f.debug_struct("BackendCapture")
-            .field("buffers (particles, pixels, layers)", &sizes)
-            .field("keep", &self.keep)
+            .field("particles", &self.particles.as_ref().map(|p| p.0))
+            .field("layers", &self.layers.len())
+            .field("keep_particles", &self.keep_particles)
+            .field("keep_layers", &self.keep_layers)
             .finish()
     }
 }
@@ -62,15 +53,14 @@ impl<C: Capture> BackendCapture<C>
 where
     C::Error: std::error::Error + Send + Sync + 'static,
 {
-    /// A capture that keeps its buffers between frames when `keep`.
-    pub fn new(keep: bool) -> Self {
-        Self { bufs: None, keep }
-    }
-
-    /// Keeps the device buffers between frames (`true`) or frees them after each.
-    pub fn keep_buffers(mut self, keep: bool) -> Self {
-        self.keep = keep;
-        self
+    /// A capture with the two buffer policies (see the type's docs).
+    pub fn new(keep_particles: bool, keep_layers: bool) -> Self {
+        Self {
+            particles: None,
+            layers: Vec::new(),
+            keep_particles,
+            keep_layers,
+        }
     }
 
     /// One frame on `c` (see the type's docs); the timings hold the whole call in
@@ -85,77 +75,72 @@ where
         lambda: f32,
     ) -> Result<(Vec<LayerCapture>, CaptureTimings), Error> {
         let clock = Instant::now();
+        let e = Error::backend;
         let n = pos.len().min(vel.len());
         let npx = params.dims().len();
-        let fits = self
-            .bufs
-            .as_ref()
-            .is_some_and(|b| b.particles == n && b.pixels == npx && b.depths.len() == layers);
-        if !fits {
-            self.bufs = None;
-            let alloc = |len| c.alloc(len).map_err(Error::backend);
-            self.bufs = Some(Buffers {
-                particles: n,
-                pixels: npx,
-                positions: alloc(3 * n)?,
-                velocities: alloc(3 * n)?,
-                active: alloc(n)?,
-                depths: (0..layers).map(|_| alloc(npx)).collect::<Result<_, _>>()?,
-                velocity: (0..layers)
-                    .map(|_| alloc(3 * npx))
-                    .collect::<Result<_, _>>()?,
-            });
+        let (x, v): (&[f32], &[f32]) = (
+            bytemuck::cast_slice(&pos[..n]),
+            bytemuck::cast_slice(&vel[..n]),
+        );
+        let [xb, vb, mut ab] = match self.particles.take() {
+            Some((k, mut bufs)) if k == n => {
+                c.upload(&mut bufs[0], x).map_err(e)?;
+                c.upload(&mut bufs[1], v).map_err(e)?;
+                c.fill(&mut bufs[2], 1.0).map_err(e)?;
+                bufs
+            }
+            // New buffers from host vectors: one pass each (no zeroing, then a copy).
+            _ => [
+                c.host_buffer(x.to_vec()).map_err(e)?,
+                c.host_buffer(v.to_vec()).map_err(e)?,
+                c.host_buffer(vec![1.0; n]).map_err(e)?,
+            ],
+        };
+        if self.layers.len() != layers || self.layers.first().is_some_and(|l| c.len(&l.0) != npx) {
+            self.layers = (0..layers)
+                .map(|_| Ok((c.alloc(npx)?, c.alloc(3 * npx)?)))
+                .collect::<Result<_, C::Error>>()
+                .map_err(e)?;
         }
-        let b = self
-            .bufs
-            .as_mut()
-            .ok_or_else(|| Error::Usage("capture buffers missing".into()))?;
-        let e = Error::backend;
-        c.upload(&mut b.positions, bytemuck::cast_slice(&pos[..n]))
-            .map_err(e)?;
-        c.upload(&mut b.velocities, bytemuck::cast_slice(&vel[..n]))
-            .map_err(e)?;
-        c.fill(&mut b.active, 1.0).map_err(e)?;
+        let (mut ds, mut vs): (Vec<_>, Vec<_>) =
+            std::mem::take(&mut self.layers).into_iter().unzip();
         let mut peeled = vec![0usize; layers];
         c.capture_frame(
             params,
-            &b.positions,
-            &b.velocities,
+            &xb,
+            &vb,
             lambda,
-            &mut b.active,
-            &mut b.depths,
-            &mut b.velocity,
+            &mut ab,
+            &mut ds,
+            &mut vs,
             &mut peeled,
         )
         .map_err(e)?;
-        if !self.keep {
-            // The particles' copies go before the layers are read back: a lower peak.
-            b.positions = c.alloc(0).map_err(e)?;
-            b.velocities = c.alloc(0).map_err(e)?;
-            b.active = c.alloc(0).map_err(e)?;
-        }
-        // Kept buffers are read back; the others are handed over (no copy where they are
-        // host memory).
-        let (depths, velocity) = if self.keep {
-            let down = |x: &C::Buffer| {
-                let mut h = vec![0.0; c.len(x)];
-                c.download(x, &mut h).map(|_| h)
-            };
-            let d = b.depths.iter().map(down).collect::<Result<Vec<_>, _>>();
-            let v = b.velocity.iter().map(down).collect::<Result<Vec<_>, _>>();
-            (d.map_err(e)?, v.map_err(e)?)
+        if self.keep_particles {
+            self.particles = Some((n, [xb, vb, ab]));
         } else {
-            let into = |x: C::Buffer| c.take_host(x);
-            let d = std::mem::take(&mut b.depths).into_iter().map(into);
-            let v = std::mem::take(&mut b.velocity).into_iter().map(into);
-            (
-                d.collect::<Result<Vec<_>, _>>().map_err(e)?,
-                v.collect::<Result<Vec<_>, _>>().map_err(e)?,
-            )
-        };
+            // The particles' copies go before the layers are read back: a lower peak.
+            drop((xb, vb, ab));
+        }
+        // Kept layer buffers are read back; the others are handed over (no copy where
+        // they are host memory).
+        let mut host = Vec::with_capacity(layers);
+        if self.keep_layers {
+            for (d, w) in ds.iter().zip(&vs) {
+                let (mut hd, mut hv) = (vec![0.0; c.len(d)], vec![0.0; c.len(w)]);
+                c.download(d, &mut hd).map_err(e)?;
+                c.download(w, &mut hv).map_err(e)?;
+                host.push((hd, hv));
+            }
+            self.layers = ds.into_iter().zip(vs).collect();
+        } else {
+            for (d, w) in ds.into_iter().zip(vs) {
+                host.push((c.take_host(d).map_err(e)?, c.take_host(w).map_err(e)?));
+            }
+        }
         let mut out = Vec::with_capacity(layers);
         let mut active = n;
-        for ((depth, velocity), k) in depths.into_iter().zip(velocity).zip(&peeled) {
+        for ((depth, velocity), k) in host.into_iter().zip(&peeled) {
             let mut layer = LayerCapture {
                 depth,
                 velocity,
@@ -174,9 +159,6 @@ where
             active -= (*k).min(active);
             out.push(layer);
         }
-        if !self.keep {
-            self.bufs = None;
-        }
         let t = CaptureTimings {
             capture: clock.elapsed().as_secs_f64(),
             peel: 0.0,
@@ -185,13 +167,13 @@ where
     }
 }
 
-/// The capture on the CPU backend, whatever the enhancer's backend (buffers freed after
-/// each frame).
+/// The capture on the CPU backend, whatever the enhancer's backend: the particle buffers
+/// kept (no allocation a frame), the layer buffers handed over as the frame's host layers.
 pub type CpuCapture = BackendCapture<CpuBackend>;
 
 impl Default for CpuCapture {
     fn default() -> Self {
-        Self::new(false)
+        Self::new(true, false)
     }
 }
 
@@ -218,7 +200,7 @@ pub type WgpuCapture = BackendCapture<spindrift_wgpu::WgpuBackend>;
 #[cfg(feature = "wgpu")]
 impl Default for WgpuCapture {
     fn default() -> Self {
-        Self::new(true)
+        Self::new(true, true)
     }
 }
 
