@@ -353,7 +353,7 @@ fn record(scene: &Scene, res: &mut [Resolution], start: u32, frames: u32) -> Res
                 s.positions(),
                 s.velocities(),
                 r.layers,
-                scene.lambda,
+                scene.scales.lambda,
                 &mut scratch,
                 &mut active,
             );

@@ -180,7 +180,7 @@ where
         cap: 0.0,
         other: None,
         layers: scene.layers,
-        lambda: multi.then_some(scene.lambda / scene.particle_diameter),
+        lambda: multi.then_some(scene.scales.lambda / scene.particle_diameter),
         and_: None,
         anl: None,
         dpp: None,

@@ -172,7 +172,6 @@ pub fn enhancer_config(s: &Scene) -> Result<EnhancerConfig, Error> {
     Ok(EnhancerConfig {
         capture: s.capture,
         layers: s.layers,
-        lambda: s.lambda,
         params: s.params,
         scales: s.scales,
         fps: s.fps,

@@ -211,7 +211,6 @@ impl Plan {
         let config = EnhancerConfig {
             capture,
             layers: st.layers,
-            lambda: st.lambda_dp * dp,
             params: st.params,
             scales,
             fps: opts.fps,

@@ -72,8 +72,6 @@ pub struct EnhancerConfig {
     pub capture: CaptureParams,
     /// #D.
     pub layers: usize,
-    /// λ, world units.
-    pub lambda: f32,
     /// Analysis parameters.
     pub params: AnalysisParams,
     /// Analysis scales.
@@ -238,7 +236,7 @@ where
         let b = &self.backend;
         let (layers, ct) = self
             .capture
-            .capture_frame(b, &c.capture, pos, vel, c.layers, c.lambda)
+            .capture_frame(b, &c.capture, pos, vel, c.layers, c.scales.lambda)
             .map_err(|e| e.within("capture").in_frame(self.frame))?;
         let multi = c.layers > 1;
         let mut t = StageTimes {

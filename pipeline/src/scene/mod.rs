@@ -79,8 +79,6 @@ pub struct Scene {
     pub capture: CaptureParams,
     /// #D.
     pub layers: usize,
-    /// λ in world units.
-    pub lambda: f32,
     /// Analysis parameters.
     pub params: AnalysisParams,
     /// Analysis scales.

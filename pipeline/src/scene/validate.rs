@@ -387,7 +387,6 @@ pub(super) fn from_table(table: toml::Table, default_name: &str) -> Result<Scene
         particle_diameter: dp as f32,
         capture,
         layers,
-        lambda: (lambda * dp) as f32,
         params,
         scales,
         diffuse_enabled: f.diffuse.enabled,
