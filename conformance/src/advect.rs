@@ -2,8 +2,10 @@
 //! backend's advection against it and the CPU.
 
 use crate::compare::{compare, Want};
-#[allow(unused_imports)]
-use crate::particles::*;
+use crate::particles::{
+    err, exact, particle_cases, run_advect, run_classify, ParticleCase, PoolAccess,
+};
+
 use crate::suite::{CaseAcc, SuiteResult};
 use crate::{tolerance, U32};
 use spindrift_core::diffuse::Class;

@@ -3,8 +3,8 @@
 //! the CPU.
 
 use crate::compare::{compare, Want};
-#[allow(unused_imports)]
-use crate::particles::*;
+use crate::particles::{particle_cases, run_classify, ParticleCase, PoolAccess};
+
 use crate::suite::{CaseAcc, SuiteResult};
 use crate::{tolerance, U32};
 use spindrift_core::particles::{DiffuseParticle, FluidSample};

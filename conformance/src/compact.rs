@@ -3,8 +3,8 @@
 
 use crate::cases::Rng;
 use crate::compare::compare;
-#[allow(unused_imports)]
-use crate::particles::*;
+use crate::particles::{err, exact, PoolAccess};
+
 use crate::suite::{CaseAcc, SuiteError, SuiteResult};
 use crate::tolerance;
 use glam::Vec3;

@@ -17,13 +17,16 @@
 #![warn(missing_docs)]
 
 pub mod advect;
+pub mod analysis;
 pub mod capture;
 pub mod capture_frame;
 pub mod cases;
 pub mod classify;
 pub mod compact;
 pub mod compare;
+pub mod image;
 pub mod particles;
+pub mod regression;
 /// The float64 oracles of the level features, the blend and the whole analysis: the
 /// `spindrift-reference` crate, which the `spindrift` binary uses too.
 pub use spindrift_reference as reference;
