@@ -1,4 +1,4 @@
-//! Advection on the CPU (twin of `core::particles::advect_and_collide` and
+//! Advection on the CPU (twin of `core::advect::advect_and_collide` and
 //! `backend-wgpu/shaders/advect.wgsl`): one independent update per particle.
 
 use crate::CpuError;

@@ -1,5 +1,6 @@
-//! Bin: the spatial hash of the fluid particles (twin of `backend-wgpu/shaders/bin.wgsl`): a uniform grid ([`HashGridSpec`]) filled by a
-//! counting sort by cell, queried over the cells a sphere of the search radius touches.
+//! Bin: the spatial hash of the fluid particles (twin of `core/src/bin.rs` and
+//! `backend-wgpu/shaders/bin.wgsl`): a uniform grid ([`HashGridSpec`]) filled by a counting
+//! sort by cell, queried over the cells a sphere of the search radius touches.
 //!
 //! Why its own grid rather than the FLIP grid: the search wants cells sized to the
 //! classification radius and the FLIP cell size is chosen for the pressure solve; the

@@ -1,4 +1,4 @@
-//! Classification on the CPU (twin of `core::particles` and
+//! Classification on the CPU (twin of `core::classify` and
 //! `backend-wgpu/shaders/classify.wgsl`): per particle, the fluid-neighbour count and the
 //! kernel-weighted fluid velocity from the hash grid, then [`classify`].
 //!

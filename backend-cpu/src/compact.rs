@@ -1,4 +1,5 @@
-//! Compaction and the particle pool of paper §6.4 (twin of `backend-wgpu/shaders/compact.wgsl`): a fixed capacity `n_seed·n_node + n_max` allocated
+//! Compaction and the particle pool of paper §6.4 (twin of
+//! `backend-wgpu/shaders/compact.wgsl`): a fixed capacity `n_seed·n_node + n_max` allocated
 //! once, the living particles at the front, seeds appended after them.
 //!
 //! Guarantees: the pool never holds more than its capacity (a seed that does not fit is

@@ -2,7 +2,7 @@
 //!
 //! 1. Shift by the mean fluid value c (a is shift-invariant, b and q shift with it; the
 //!    sums of p² then cancel far less, since σ² ≪ p̄² in a depth image).
-//! 2. Masked box sums of the planes (1, p − c, (p − c)²) in float64 ([`crate::boxsum`]);
+//! 2. Masked box sums of the planes (1, p − c, (p − c)²) in float64 (`boxsum.rs`);
 //!    when every pixel has fluid the mask's sums are the window sizes and are not summed.
 //! 3. The per-pixel coefficients of eq. 6–7 ([`coefficients`]).
 //! 4. Box sums of the planes (a, b) over all pixels of the clipped window.

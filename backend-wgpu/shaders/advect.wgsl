@@ -1,5 +1,5 @@
-// Advection of diffuse particles (twin of `core/src/particles.rs`' `advect_and_collide`,
-// `core/src/diffuse.rs`' force laws and `backend-cpu/src/diffuse/advect.rs`), one
+// Advection of diffuse particles (twin of `core/src/advect.rs`' `advect_and_collide`,
+// `core/src/diffuse.rs`' force laws and `backend-cpu/src/advect.rs`), one
 // invocation per pool particle, line for line in the core's order of operations. Every
 // product that feeds a sum goes through `opaque` (no fma), and `expm1f` is the libm port.
 // Appended to math.wgsl.

@@ -1,4 +1,4 @@
-// Binning of the fluid particles (twin of `backend-cpu/src/diffuse/grid.rs`): the uniform-
+// Binning of the fluid particles (twin of `backend-cpu/src/bin.rs`): the uniform-
 // grid hash built by a counting sort (atomic counts, a prefix sum in scan.wgsl, an atomic
 // scatter and a stable re-ordering by input index within each cell), and the same counting
 // sort of the pool's queries (unordered within a cell). After math.wgsl and grid.wgsl.

@@ -1,5 +1,5 @@
-// Classification of diffuse particles (twin of `backend-cpu/src/diffuse/classify.rs` and
-// `core/src/particles.rs`): the neighbour count and the kernel-weighted fluid velocity per
+// Classification of diffuse particles (twin of `backend-cpu/src/classify.rs` and
+// `core/src/classify.rs`): the neighbour count and the kernel-weighted fluid velocity per
 // pool particle, in the query order of bin.wgsl, and the class. After math.wgsl and
 // grid.wgsl.
 

@@ -1,6 +1,6 @@
 // The fluid hash of the diffuse-particle stages, shared by bin.wgsl, classify.wgsl and
 // seeding_append.wgsl (each compiled as math.wgsl, this file, then its own; twin of
-// `backend-cpu/src/diffuse/grid.rs` and `core/src/particles.rs`): the uniforms, the cell
+// `backend-cpu/src/bin.rs` and `core/src/bin.rs`): the uniforms, the cell
 // arithmetic of the uniform grid, the sorted fluid particles and their per-cell starts, the
 // pool, the neighbour search and the class.
 //

@@ -45,7 +45,7 @@ fn clamp01(v: f32) -> f32 {
     return clamp_to(v, 0.0, 1.0);
 }
 
-// core::features::clamp_feature
+// core::surface::clamp_feature
 fn clamp_feature(v: f32) -> f32 {
     return clamp_to(v, 0.0, FEATURE_MAX);
 }

@@ -1,5 +1,5 @@
 // Prefix sums of the diffuse stages (twin of the counting sorts of
-// `backend-cpu/src/diffuse/grid.rs`), a helper that bin, classify, seeding and compact
+// `backend-cpu/src/bin.rs`), a helper that bin, classify, seeding and compact
 // dispatch on their own words, and the prelude of compact.wgsl (its `Params` and `data`).
 // Appended to math.wgsl.
 //

@@ -1,5 +1,5 @@
 // Seeding's classification at birth and the append of seeds (twin of
-// `backend-cpu/src/diffuse/seeding.rs` and `core/src/seeding.rs`), over the slots of
+// `backend-cpu/src/seeding.rs` and `core/src/seeding.rs`), over the slots of
 // seeding.wgsl: the class from the neighbour count at the candidate, the per-class test,
 // and the accepted seeds written at their rank (a prefix sum in scan.wgsl). After
 // math.wgsl and grid.wgsl.

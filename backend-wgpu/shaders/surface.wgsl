@@ -1,4 +1,4 @@
-// Surface features of one depth layer (twin of `core/src/features.rs` and
+// Surface features of one depth layer (twin of `core/src/surface.rs` and
 // `backend-cpu/src/surface.rs`), one invocation per pixel. Appended to math.wgsl.
 
 struct Params {
@@ -31,12 +31,12 @@ fn multiscale_detail(d: f32, q: vec3<f32>) -> f32 {
     return (abs(d - q.x) + abs(d - q.y) + abs(d - q.z)) / 3.0;
 }
 
-// core::features::x1_detail
+// core::surface::x1_detail
 fn x1_detail(detail_normalised: f32, depth_scale: f32, particle_diameter: f32) -> f32 {
     return clamp_feature(detail_normalised * (depth_scale / particle_diameter));
 }
 
-// core::features::mean_curvature; n[z][x] with the centre at n[1][1].
+// core::surface::mean_curvature; n[z][x] with the centre at n[1][1].
 fn mean_curvature(n: array<array<f32, 3>, 3>, s: f32) -> f32 {
     let two = 2.0;
     let c = n[1][1];
@@ -50,7 +50,7 @@ fn mean_curvature(n: array<array<f32, 3>, 3>, s: f32) -> f32 {
     return num / (two * g2 * sqrt(g2));
 }
 
-// core::features::height_neighbourhood of q_2 (the finest guided output, q0 here): heights
+// core::surface::height_neighbourhood of q_2 (the finest guided output, q0 here): heights
 // relative to the centre, a neighbour outside the image or without fluid taking the centre's
 // value.
 fn height_neighbourhood(x: u32, z: u32, depth_scale: f32) -> array<array<f32, 3>, 3> {
@@ -75,12 +75,12 @@ fn height_neighbourhood(x: u32, z: u32, depth_scale: f32) -> array<array<f32, 3>
     return n;
 }
 
-// core::features::x2_curvature
+// core::surface::x2_curvature
 fn x2_curvature(n: array<array<f32, 3>, 3>, pixel_size: f32, particle_diameter: f32) -> f32 {
     return clamp_feature(abs(mean_curvature(n, pixel_size)) * particle_diameter);
 }
 
-// core::features::x3_velocity_change
+// core::surface::x3_velocity_change
 fn x3_velocity_change(v: vec4<f32>, prev: vec4<f32>, inv_v_ref: f32) -> f32 {
     if !(v.w > 0.0 && prev.w > 0.0) {
         return 0.0;
@@ -91,7 +91,7 @@ fn x3_velocity_change(v: vec4<f32>, prev: vec4<f32>, inv_v_ref: f32) -> f32 {
     return clamp_feature(sqrt(dx * dx + dy * dy + dz * dz) * inv_v_ref);
 }
 
-// core::features::surface_features_at
+// core::surface::surface_features_at
 fn surface_features_at(x: u32, z: u32) -> vec4<f32> {
     let i = z * params.width + x;
     let d = depth[i];
@@ -100,7 +100,7 @@ fn surface_features_at(x: u32, z: u32) -> vec4<f32> {
     }
     let detail = multiscale_detail(d, vec3<f32>(q0[i], q1[i], q2[i]));
     let x1 = x1_detail(detail, params.depth_scale, params.particle_diameter);
-    // The curvature of q_2 rather than of the raw depth (see core::features).
+    // The curvature of q_2 rather than of the raw depth (see core::surface).
     let n = height_neighbourhood(x, z, params.depth_scale);
     let x2 = x2_curvature(n, params.pixel_size, params.particle_diameter);
     var x3 = 0.0;

@@ -1,5 +1,5 @@
-//! Advection of the diffuse particles on the GPU (twin of `core::particles::advect_and_collide`,
-//! `backend-cpu/src/diffuse/advect.rs` and `shaders/advect.wgsl`): line for line (`expm1f`
+//! Advection of the diffuse particles on the GPU (twin of `core::advect::advect_and_collide`,
+//! `backend-cpu/src/advect.rs` and `shaders/advect.wgsl`): line for line (`expm1f`
 //! is the libm port); given the same samples it is **bit-identical to the CPU** on
 //! lavapipe. The [`Collider`] is a host trait: the force law runs on the GPU, the pool is
 //! read back and `collide_solid` runs on the host, the records it moved are written back,

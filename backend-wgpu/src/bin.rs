@@ -1,5 +1,5 @@
 //! Binning on the GPU: the fluid hash of the diffuse-particle stages (twin of
-//! `backend-cpu/src/diffuse/grid.rs`, `shaders/grid.wgsl` and `shaders/bin.wgsl`).
+//! `backend-cpu/src/bin.rs`, `shaders/grid.wgsl` and `shaders/bin.wgsl`).
 //!
 //! * **The fluid hash** (`bin_fluid`): a counting sort of the fluid particles over a
 //!   [`HashGridSpec`] covering the domain with cells a hair above the radius (points outside

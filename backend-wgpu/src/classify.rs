@@ -1,5 +1,5 @@
 //! Classification of the diffuse particles on the GPU (twin of
-//! `backend-cpu/src/diffuse/classify.rs`, `shaders/grid.wgsl` and `shaders/classify.wgsl`).
+//! `backend-cpu/src/classify.rs`, `shaders/grid.wgsl` and `shaders/classify.wgsl`).
 //!
 //! The pool's queries run in cell order (`bin.rs`' [`record_queries`]); per query the
 //! 3×3×3 cells around its clamped cell, rows the ball misses skipped and each row trimmed
@@ -9,7 +9,7 @@
 //! velocity is summed in this grid's order (z, y, x rows, input order within a cell), the
 //! CPU in its own (chord-trimmed rows of its bounding-box grid, four SIMD lanes): the two
 //! float32 sums of the same non-negative weights differ by a few roundings of
-//! `Σ w·|v| / Σ w` (`conformance/src/particles.rs` states the bound and measures it).
+//! `Σ w·|v| / Σ w` (`conformance/src/classify.rs` states the bound and measures it).
 //! One read-back: the 3 class counts.
 
 use crate::bin::{grid_uniforms, record_queries, GridUniforms, WgpuFluidGrid};

@@ -1,5 +1,5 @@
 //! Seeding decisions on the GPU (twin of `core::seeding::seed_slot`, the CPU's
-//! `backend-cpu/src/diffuse/seeding.rs` and `shaders/seeding.wgsl`): one invocation per
+//! `backend-cpu/src/seeding.rs` and `shaders/seeding.wgsl`): one invocation per
 //! (node, slot) draws the core's counter-based uniforms (the same words on every backend),
 //! interpolates the column and takes the acceptance test against the largest emission
 //! scale; accepted slots also get their position and velocity.

@@ -175,7 +175,7 @@ pub trait Collider: Sync {
         Vec3::ZERO
     }
     /// True for a collider without any solid ([`NoSolids`]): a backend may then skip the
-    /// solid pass of [`ParticleStages::advect`] (false by default).
+    /// solid pass of [`crate::particles::ParticleStages::advect`] (false by default).
     fn is_empty(&self) -> bool {
         false
     }

@@ -101,7 +101,7 @@ pub fn surface_features(
             }
             let detail = ((c - q[0][i]).abs() + (c - q[1][i]).abs() + (c - q[2][i]).abs()) / 3.0;
             let x1 = x1_detail(detail, ds, dp);
-            // Curvature of the finest guided output q_2 (see core::features).
+            // Curvature of the finest guided output q_2 (see core::surface).
             let qc = q[0][i];
             let mut n = [[0.0f64; 3]; 3];
             for (dz, row) in n.iter_mut().enumerate() {

@@ -88,7 +88,7 @@ pub struct PressureConfig {
     /// Separating walls: a solid pushes the liquid but never pulls it. After the solve, a
     /// fluid cell with a closed or partly closed face whose pressure is negative (beyond the
     /// solve's tolerance) is released to air and the system solved again, up to
-    /// [`SEPARATION_PASSES`] times (an active-set step of `p ≥ 0` at the walls). Without it
+    /// `SEPARATION_PASSES` times (an active-set step of `p ≥ 0` at the walls). Without it
     /// a stream running off a cliff edge is held against the cliff face by suction.
     pub separating: bool,
 }

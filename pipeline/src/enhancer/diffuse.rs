@@ -89,7 +89,7 @@ pub trait DiffuseStage<B>: Send {
 /// frame one `set_frame` (the fluid uploaded and binned once, the layers uploaded) and the
 /// substeps ([`diffuse_substeps`]); then, for a pool in device memory, one read-back for
 /// the files and the counts. [`CpuDiffuse`] runs it on the CPU backend whatever the
-/// enhancer's, [`WgpuDiffuse`] on the enhancer's GPU.
+/// enhancer's, `WgpuDiffuse` on the enhancer's GPU.
 pub struct BackendDiffuse<D: ParticleStages> {
     sys: DiffuseSystem<D>,
     name: &'static str,

@@ -11,19 +11,20 @@
 //! files; an engine with its own particles calls it the same way. The files both commands
 //! write are [`crate::ply`], [`crate::preview`] and [`crate::io::StatsLog`].
 //!
-//! Where the capture runs is a [`FrameCapture`]: [`CpuCapture`] (the default of
-//! [`Enhancer::with_backend`]) or, with the `wgpu` feature, [`WgpuCapture`]
-//! ([`Enhancer::use_gpu_capture`]: `WgpuBackend::capture_frame`, one submission per frame).
-//! The GPU's depths are the CPU's bit for bit (`capture_depth` and `peel` in the
-//! conformance table); its velocities are exact fixed-point sums, within 7·10⁻⁸ of the
-//! CPU's float32 sums, so the analysis and the diffuse particles that follow may differ in
-//! their last bits.
+//! Where the capture runs is a [`FrameCapture`]; both are the one driver [`BackendCapture`]
+//! over a backend's `Capture::capture_frame`: [`CpuCapture`] (the default of
+//! [`Enhancer::with_backend`]) or, with the `wgpu` feature, `WgpuCapture`
+//! (`Enhancer::use_gpu_capture`: one submission per frame). The GPU's depths are the CPU's
+//! bit for bit (`capture_depth` and `peel` in the conformance table); its velocities are
+//! exact fixed-point sums, within 7·10⁻⁸ of the CPU's float32 sums, so the analysis and the
+//! diffuse particles that follow may differ in their last bits.
 //!
-//! Where the diffuse stage runs is a [`DiffuseStage`]: the CPU's `DiffuseSystem` (the
-//! default) or, with the `wgpu` feature, [`WgpuDiffuse`] ([`Enhancer::use_gpu_diffuse`]:
-//! `spindrift_wgpu::diffuse::GpuDiffuse`, the pool on the device, read back once per frame
-//! for the files and the counts). Both split a frame into the same substeps and draw the
-//! same random numbers; the GPU's seeding decisions and pool order are the CPU's, its
+//! Where the diffuse stage runs is a [`DiffuseStage`]; both are [`BackendDiffuse`], the
+//! core's one driver `spindrift_core::diffuse_system::DiffuseSystem` on a backend:
+//! [`CpuDiffuse`] (the default) or, with the `wgpu` feature, `WgpuDiffuse`
+//! (`Enhancer::use_gpu_diffuse`: the pool on the device, read back once per frame for the
+//! files and the counts). Both split a frame into the same substeps and draw the same
+//! random numbers; the GPU's seeding decisions and pool order are the CPU's, its
 //! classification velocity a few roundings apart (`spindrift_wgpu::diffuse`).
 //!
 //! The stages: `capture` ([`FrameCapture`]), `diffuse` ([`DiffuseStage`]); the analysis is
