@@ -48,7 +48,7 @@ use crate::kernel::{Access, Grown, Kernel, KernelDesc, Module};
 use crate::shaders::Stage;
 use crate::{WgpuBackend, WgpuBuffer, WgpuError};
 use bytemuck::{Pod, Zeroable};
-use spindrift_core::capture::{check_capture_buffers, CaptureParams};
+use spindrift_core::capture::{check_capture_buffers, check_frame_buffers, CaptureParams};
 use spindrift_core::CoreError;
 
 /// Uniform parameters of every `capture` kernel.
@@ -354,11 +354,11 @@ impl WgpuBackend {
     /// [`Capture::capture_layer`](spindrift_core::capture::Capture::capture_layer) and
     /// [`Capture::peel`](spindrift_core::capture::Capture::peel) calls does (the same bits):
     /// layer 0 from `active`, layer i + 1 after peeling with λ = `lambda` against layer i.
-    /// `active` is left holding the flags after the last peel (#D − 1 peels). One read-back
-    /// at the end: the number peeled after each layer but the last. What
-    /// [`Capture::capture_frame`](spindrift_core::capture::Capture::capture_frame) runs.
+    /// `active` is left holding the flags after the last peel (#D − 1 peels); `peeled[l]`
+    /// the number peeled after layer `l` (0 for the last). One read-back at the end: the
+    /// peel counts.
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn capture_layers(
+    pub(crate) fn capture_frame(
         &self,
         params: &CaptureParams,
         positions: &WgpuBuffer,
@@ -367,15 +367,10 @@ impl WgpuBackend {
         active: &mut WgpuBuffer,
         depths: &mut [WgpuBuffer],
         velocity: &mut [WgpuBuffer],
-    ) -> Result<Vec<usize>, WgpuError> {
-        if depths.len() != velocity.len() {
-            return Err(CoreError::Shape {
-                what: "velocity layers",
-                expected: depths.len(),
-                actual: velocity.len(),
-            }
-            .into());
-        }
+        peeled: &mut [usize],
+    ) -> Result<(), WgpuError> {
+        check_frame_buffers(depths.len(), velocity.len(), peeled.len())?;
+        peeled.fill(0);
         let n = active.len;
         for (d, v) in depths.iter().zip(velocity.iter()) {
             check_capture_buffers(params, positions.len, velocities.len, n, d.len, v.len)?;
@@ -384,12 +379,12 @@ impl WgpuBackend {
         let px = params.dims().len();
         let layers = depths.len();
         if px == 0 || layers == 0 {
-            return Ok(vec![0; layers.saturating_sub(1)]);
+            return Ok(());
         }
         let nn = count(n, "particles per capture")?;
         let u = uniforms(params, nn, count(px, "pixels per image")?, lambda);
         let mut rec = self.ctx.recorder("capture_frame");
-        let peeled = rec.scratch(|s| &mut s.capture.peeled, "capture peeled", 4 * layers as u64)?;
+        let counts = rec.scratch(|s| &mut s.capture.peeled, "capture peeled", 4 * layers as u64)?;
         for l in 0..layers {
             let b = LayerBuffers {
                 positions: &positions.buffer,
@@ -407,14 +402,14 @@ impl WgpuBackend {
                     &depths[l].buffer,
                     &active.buffer,
                 )?;
-                rec.copy(&c, 4, &peeled, 4 * l as u64, 4);
+                rec.copy(&c, 4, &counts, 4 * l as u64, 4);
             }
         }
         let mut words = vec![0u8; 4 * (layers - 1)];
-        rec.submit_and_read(&peeled, 0, &mut words)?;
-        Ok(words
-            .chunks_exact(4)
-            .map(|w| u32::from_ne_bytes([w[0], w[1], w[2], w[3]]) as usize)
-            .collect())
+        rec.submit_and_read(&counts, 0, &mut words)?;
+        for (k, w) in peeled.iter_mut().zip(words.chunks_exact(4)) {
+            *k = u32::from_ne_bytes([w[0], w[1], w[2], w[3]]) as usize;
+        }
+        Ok(())
     }
 }

@@ -323,14 +323,8 @@ impl Capture for WgpuBackend {
         velocity: &mut [WgpuBuffer],
         peeled: &mut [usize],
     ) -> Result<(), WgpuError> {
-        spindrift_core::capture::check_frame_buffers(depths.len(), velocity.len(), peeled.len())?;
-        let k = self.capture_layers(
-            params, positions, velocities, lambda, active, depths, velocity,
-        )?;
-        peeled.fill(0);
-        for (a, b) in peeled.iter_mut().zip(k) {
-            *a = b;
-        }
-        Ok(())
+        WgpuBackend::capture_frame(
+            self, params, positions, velocities, lambda, active, depths, velocity, peeled,
+        )
     }
 }
