@@ -158,10 +158,26 @@ impl Stencil {
     }
 }
 
+/// One axis of a stencil: the sample coordinate `x` (in face units) clamped to an array
+/// `n` samples wide, its two indices and their weights (`[0, 0]`, `[1, 0]` where `n ≤ 1`).
+#[inline(always)]
+fn axis_stencil(x: f32, n: u32) -> ([u32; 2], [f32; 2]) {
+    if n <= 1 {
+        return ([0, 0], [1.0, 0.0]);
+    }
+    let g = x.clamp(0.0, (n - 1) as f32);
+    let mut b = crate::math::floorf(g) as u32;
+    if b > n - 2 {
+        b = n - 2;
+    }
+    let f = g - b as f32;
+    ([b, b + 1], [1.0 - f, f])
+}
+
 /// Trilinear stencil of velocity component `axis` at world position `p`. The sample
 /// coordinate is clamped to the array, so a position outside the grid takes the nearest
 /// face values (constant extension).
-#[inline]
+#[inline(always)]
 pub fn stencil(grid: &MacGrid, axis: usize, p: [f32; 3]) -> Stencil {
     let d = grid.face_dims(axis);
     let inv = 1.0 / grid.dx;
@@ -170,65 +186,105 @@ pub fn stencil(grid: &MacGrid, axis: usize, p: [f32; 3]) -> Stencil {
     for a in 0..3 {
         // Component `axis` sits at integer coordinates along `axis`, half-integers elsewhere.
         let off = if a == axis { 0.0 } else { 0.5 };
-        let n = d[a];
-        if n <= 1 {
-            continue;
-        }
-        let g = (p[a] * inv - off).clamp(0.0, (n - 1) as f32);
-        let mut b = crate::math::floorf(g) as u32;
-        if b > n - 2 {
-            b = n - 2;
-        }
-        let f = g - b as f32;
-        idx[a] = [b, b + 1];
-        w[a] = [1.0 - f, f];
+        (idx[a], w[a]) = axis_stencil(p[a] * inv - off, d[a]);
     }
     Stencil { idx, w }
 }
 
-/// Trilinear interpolation of component `axis` (array `field`, laid out by
-/// [`MacGrid::face_index`]) at `p`. `field` must hold [`MacGrid::face_count`] values.
-#[inline]
-pub fn interpolate(grid: &MacGrid, axis: usize, field: &[f32], p: [f32; 3]) -> f32 {
-    let s = stencil(grid, axis, p);
+/// The stencils of the three components at `p`, bit for bit `[stencil(grid, 0, p),
+/// stencil(grid, 1, p), stencil(grid, 2, p)]`: each axis has two sample coordinates (the
+/// faces normal to it and the cell centres), looked up once each instead of three times.
+#[inline(always)]
+pub fn stencils(grid: &MacGrid, p: [f32; 3]) -> [Stencil; 3] {
+    let inv = 1.0 / grid.dx;
+    let n = grid.cells();
+    let mut out = [Stencil {
+        idx: [[0; 2]; 3],
+        w: [[1.0, 0.0]; 3],
+    }; 3];
+    for a in 0..3 {
+        let x = p[a] * inv;
+        let faces = axis_stencil(x - 0.0, n[a] + 1);
+        let centres = axis_stencil(x - 0.5, n[a]);
+        for (c, s) in out.iter_mut().enumerate() {
+            (s.idx[a], s.w[a]) = if c == a { faces } else { centres };
+        }
+    }
+    out
+}
+
+/// The flat indices of a stencil's eight corners in an array of dims `d` ([`MacGrid::face_dims`]),
+/// in the order `(a, b, c)` with `a` fastest: the order every interpolation sums in.
+#[inline(always)]
+fn corners(s: &Stencil, d: [u32; 3]) -> [usize; 8] {
+    let (d0, d1) = (d[0] as usize, d[1] as usize);
+    let mut out = [0usize; 8];
+    for c in 0..2 {
+        for b in 0..2 {
+            let row = d0 * (s.idx[1][b] as usize + d1 * s.idx[2][c] as usize);
+            for a in 0..2 {
+                out[4 * c + 2 * b + a] = s.idx[0][a] as usize + row;
+            }
+        }
+    }
+    out
+}
+
+/// [`interpolate`] with the stencil already known: component `axis` of `field`.
+#[inline(always)]
+pub fn interpolate_at(grid: &MacGrid, axis: usize, s: &Stencil, field: &[f32]) -> f32 {
+    let i = corners(s, grid.face_dims(axis));
     let mut acc = 0.0f32;
     for c in 0..2 {
         for b in 0..2 {
             for a in 0..2 {
-                let i = grid.face_index(axis, s.idx[0][a], s.idx[1][b], s.idx[2][c]);
-                acc += s.weight(a, b, c) * field[i];
+                acc += s.weight(a, b, c) * field[i[4 * c + 2 * b + a]];
             }
         }
     }
     acc
 }
 
-/// Trilinear interpolation of two fields of component `axis` with one stencil (the grid
-/// velocity and its change over a step, for the PIC and FLIP parts of eq. 3).
-#[inline]
-pub fn interpolate2(grid: &MacGrid, axis: usize, f: &[f32], g: &[f32], p: [f32; 3]) -> [f32; 2] {
-    let s = stencil(grid, axis, p);
+/// [`interpolate2`] with the stencil already known.
+#[inline(always)]
+pub fn interpolate2_at(grid: &MacGrid, axis: usize, s: &Stencil, f: &[f32], g: &[f32]) -> [f32; 2] {
+    let i = corners(s, grid.face_dims(axis));
     let mut acc = [0.0f32; 2];
     for c in 0..2 {
         for b in 0..2 {
             for a in 0..2 {
-                let i = grid.face_index(axis, s.idx[0][a], s.idx[1][b], s.idx[2][c]);
+                let k = i[4 * c + 2 * b + a];
                 let w = s.weight(a, b, c);
-                acc[0] += w * f[i];
-                acc[1] += w * g[i];
+                acc[0] += w * f[k];
+                acc[1] += w * g[k];
             }
         }
     }
     acc
+}
+
+/// Trilinear interpolation of component `axis` (array `field`, laid out by
+/// [`MacGrid::face_index`]) at `p`. `field` must hold [`MacGrid::face_count`] values.
+#[inline(always)]
+pub fn interpolate(grid: &MacGrid, axis: usize, field: &[f32], p: [f32; 3]) -> f32 {
+    interpolate_at(grid, axis, &stencil(grid, axis, p), field)
+}
+
+/// Trilinear interpolation of two fields of component `axis` with one stencil (the grid
+/// velocity and its change over a step, for the PIC and FLIP parts of eq. 3).
+#[inline(always)]
+pub fn interpolate2(grid: &MacGrid, axis: usize, f: &[f32], g: &[f32], p: [f32; 3]) -> [f32; 2] {
+    interpolate2_at(grid, axis, &stencil(grid, axis, p), f, g)
 }
 
 /// The grid velocity at `p` from the three component arrays.
 #[inline]
 pub fn interpolate_velocity(grid: &MacGrid, u: [&[f32]; 3], p: [f32; 3]) -> [f32; 3] {
+    let s = stencils(grid, p);
     [
-        interpolate(grid, 0, u[0], p),
-        interpolate(grid, 1, u[1], p),
-        interpolate(grid, 2, u[2], p),
+        interpolate_at(grid, 0, &s[0], u[0]),
+        interpolate_at(grid, 1, &s[1], u[1]),
+        interpolate_at(grid, 2, &s[2], u[2]),
     ]
 }
 
@@ -241,9 +297,10 @@ pub fn interpolate_mean_velocity(
     du: [&[f32]; 3],
     p: [f32; 3],
 ) -> [f32; 3] {
+    let s = stencils(grid, p);
     let mut out = [0.0f32; 3];
     for (a, o) in out.iter_mut().enumerate() {
-        let [ui, di] = interpolate2(grid, a, u[a], du[a], p);
+        let [ui, di] = interpolate2_at(grid, a, &s[a], u[a], du[a]);
         *o = ui - 0.5 * di;
     }
     out
@@ -580,6 +637,134 @@ mod tests {
     }
 
     use super::*;
+
+    #[cfg(feature = "alloc")]
+    /// The stencil and interpolation as they were written before the lookups were shared:
+    /// per corner, `face_index` and the product of the axis weights.
+    fn interpolate2_by_corner(
+        g: &MacGrid,
+        axis: usize,
+        f: &[f32],
+        h: &[f32],
+        p: [f32; 3],
+    ) -> [f32; 2] {
+        let s = stencil(g, axis, p);
+        let mut acc = [0.0f32; 2];
+        for c in 0..2 {
+            for b in 0..2 {
+                for a in 0..2 {
+                    let i = g.face_index(axis, s.idx[0][a], s.idx[1][b], s.idx[2][c]);
+                    let w = s.w[0][a] * s.w[1][b] * s.w[2][c];
+                    acc[0] += w * f[i];
+                    acc[1] += w * h[i];
+                }
+            }
+        }
+        acc
+    }
+
+    #[cfg(feature = "alloc")]
+    #[test]
+    fn shared_stencils_are_the_per_component_ones_bit_for_bit() {
+        let bits = |s: &Stencil| (s.idx, s.w.map(|p| p.map(f32::to_bits)));
+        let r = |i: u32, k: u32| {
+            uniform(Counter {
+                seed: 41,
+                frame: k,
+                node: i,
+                index: 0,
+            })
+        };
+        // Grids with one-cell axes (a component one sample wide there), and a cubic one.
+        for (gi, g) in [
+            MacGrid {
+                nx: 7,
+                ny: 5,
+                nz: 3,
+                dx: 0.13,
+            },
+            MacGrid {
+                nx: 1,
+                ny: 4,
+                nz: 1,
+                dx: 1.0,
+            },
+            MacGrid {
+                nx: 2,
+                ny: 1,
+                nz: 6,
+                dx: 3e-4,
+            },
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let size = g.size();
+            let fields: [[alloc::vec::Vec<f32>; 2]; 3] = core::array::from_fn(|a| {
+                core::array::from_fn(|j| {
+                    (0..g.face_count(a))
+                        .map(|i| r(i as u32, 100 + (a * 2 + j) as u32) * 20.0 - 10.0)
+                        .collect()
+                })
+            });
+            let mut points: alloc::vec::Vec<[f32; 3]> = (0..4000u32)
+                .map(|i| core::array::from_fn(|a| (r(i, a as u32) * 1.4 - 0.2) * size[a]))
+                .collect();
+            // Faces, cell centres, the walls, outside, huge and non-finite coordinates.
+            for v in [
+                0.0,
+                -0.0,
+                0.5 * g.dx,
+                g.dx,
+                size[0],
+                -1e30,
+                1e30,
+                f32::NAN,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+            ] {
+                points.push([v, 0.25 * size[1], v]);
+                points.push([0.5 * size[0], v, 0.5 * size[2]]);
+            }
+            for p in points {
+                let all = stencils(&g, p);
+                for a in 0..3 {
+                    let one = stencil(&g, a, p);
+                    assert_eq!(bits(&all[a]), bits(&one), "grid {gi}, axis {a}, {p:?}");
+                    let [f, h] = &fields[a];
+                    let want = interpolate2_by_corner(&g, a, f, h, p).map(f32::to_bits);
+                    assert_eq!(
+                        interpolate2_at(&g, a, &all[a], f, h).map(f32::to_bits),
+                        want
+                    );
+                    assert_eq!(interpolate(&g, a, f, p).to_bits(), {
+                        let s = stencil(&g, a, p);
+                        let mut acc = 0.0f32;
+                        for c in 0..2 {
+                            for b in 0..2 {
+                                for x in 0..2 {
+                                    let i = g.face_index(a, s.idx[0][x], s.idx[1][b], s.idx[2][c]);
+                                    acc += s.w[0][x] * s.w[1][b] * s.w[2][c] * f[i];
+                                }
+                            }
+                        }
+                        acc.to_bits()
+                    });
+                }
+                let u = [&fields[0][0][..], &fields[1][0][..], &fields[2][0][..]];
+                let du = [&fields[0][1][..], &fields[1][1][..], &fields[2][1][..]];
+                let mean = interpolate_mean_velocity(&g, u, du, p);
+                for a in 0..3 {
+                    let [ui, di] = interpolate2_by_corner(&g, a, u[a], du[a], p);
+                    assert_eq!(mean[a].to_bits(), (ui - 0.5 * di).to_bits());
+                    assert_eq!(
+                        interpolate_velocity(&g, u, p)[a].to_bits(),
+                        interpolate(&g, a, u[a], p).to_bits()
+                    );
+                }
+            }
+        }
+    }
 
     const G: MacGrid = MacGrid {
         nx: 4,

@@ -109,6 +109,17 @@ pub fn main(backend: BackendChoice, a: &InteractiveArgs) -> Result<()> {
         med(&|f| f.1.an + f.1.and_ + f.1.anl),
         med(&|f| f.1.dp),
     );
+    println!(
+        "FLIP stages: sort {:.1} + p2g {:.1} + extrapolate {:.1} + pressure {:.1} (pcg {:.1}) + g2p {:.1} + advect {:.1} ms; {:.0} substeps",
+        med(&|f| f.1.flip_stages.sort),
+        med(&|f| f.1.flip_stages.p2g),
+        med(&|f| f.1.flip_stages.extrapolate),
+        med(&|f| f.1.flip_stages.pressure),
+        med(&|f| f.1.flip_stages.pcg),
+        med(&|f| f.1.flip_stages.g2p),
+        med(&|f| f.1.flip_stages.advect),
+        med(&|f| f.1.substeps as f64),
+    );
     println!("fps={:.1}", 1e3 / frame);
     Ok(())
 }

@@ -19,16 +19,16 @@ impl FlipSolver {
     }
 
     pub(super) fn extrapolate(&mut self, layers: u32) {
-        for a in 0..3 {
-            transfer::extrapolate(
-                self.cfg.grid.face_dims(a),
-                &mut self.u[a],
-                &mut self.valid[a],
-                layers,
-                &mut self.frontier,
-                &mut self.next,
-            );
-        }
+        // The three components are independent: one task each.
+        let g = self.cfg.grid;
+        self.u
+            .par_iter_mut()
+            .zip(self.valid.par_iter_mut())
+            .zip(self.extrapolation.par_iter_mut())
+            .enumerate()
+            .for_each(|(a, ((u, valid), scratch))| {
+                transfer::extrapolate(g.face_dims(a), u, valid, layers, scratch);
+            });
     }
 
     /// The extrapolation rings a step of `dt` needs (see `step`).

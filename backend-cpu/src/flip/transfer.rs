@@ -7,7 +7,7 @@
 //! the thread count, so the grid is bit-identical for any number of threads.
 
 use rayon::prelude::*;
-use spindrift_core::flip::{blend, interpolate2, stencil, MacGrid};
+use spindrift_core::flip::{blend, interpolate2_at, stencils, MacGrid};
 
 /// z-slices of cells per particle-to-grid slab.
 pub(crate) const SLAB: u32 = 6;
@@ -109,9 +109,9 @@ pub(crate) fn p2g(
         for p in p0..p1 {
             let x = pos[p];
             let v = vel[p];
-            for a in 0..3 {
+            let sts = stencils(g, x);
+            for (a, st) in sts.iter().enumerate() {
                 let d = g.face_dims(a);
-                let st = stencil(g, a, x);
                 let buf = &mut acc[a];
                 for c in 0..2 {
                     let kk = st.idx[2][c] - base[a];
@@ -189,8 +189,9 @@ pub(crate) fn g2p(
         .zip(pos.par_iter())
         .for_each(|((v, k1), &x)| {
             let mut w = *v;
+            let st = stencils(g, x);
             for c in 0..3 {
-                let [ui, di] = interpolate2(g, c, u[c], du[c], x);
+                let [ui, di] = interpolate2_at(g, c, &st[c], u[c], du[c]);
                 // The advection's first stage: the velocity after the step, or the mean of
                 // the velocities before and after it.
                 k1[c] = if mean { ui - 0.5 * di } else { ui };
@@ -199,6 +200,22 @@ pub(crate) fn g2p(
             *v = w;
         });
 }
+
+/// Scratch of one component's extrapolation: the faces of the last ring, of the next one,
+/// and the next ring's values.
+#[derive(Default)]
+pub(crate) struct ExtrapolationScratch {
+    frontier: Vec<u32>,
+    next: Vec<u32>,
+    values: Vec<f32>,
+}
+
+/// Rings (or slices of the first scan) smaller than this run on one thread: below it the
+/// fork costs more than the work.
+const SERIAL_FACES: usize = 16_384;
+
+/// A face queued for the ring being built (above every ring number, `layers ≤ 250`).
+const QUEUED: u8 = u8::MAX;
 
 /// Extrapolates component values from valid faces into unknown ones, `layers` rings deep:
 /// each ring takes the mean of its neighbours (6-neighbourhood) that were valid before the
@@ -210,8 +227,7 @@ pub(crate) fn extrapolate(
     u: &mut [f32],
     valid: &mut [u8],
     layers: u32,
-    frontier: &mut Vec<u32>,
-    next: &mut Vec<u32>,
+    scratch: &mut ExtrapolationScratch,
 ) {
     let plane = (d[0] * d[1]) as usize;
     let (nx, ny, nz) = (d[0] as usize, d[1] as usize, d[2] as usize);
@@ -240,31 +256,47 @@ pub(crate) fn extrapolate(
         }
         out
     };
+    let ExtrapolationScratch {
+        frontier,
+        next,
+        values,
+    } = scratch;
     // The rings are numbered in `valid`: 1 = valid on entry, r + 1 = set by ring r.
     {
         let vs = &*valid;
-        let parts: Vec<Vec<u32>> = (0..nz)
-            .into_par_iter()
-            .map(|k| {
-                let mut out = Vec::new();
-                for f in k * plane..(k + 1) * plane {
-                    if vs[f] != 0 && neighbours(f).iter().any(|&n| n != usize::MAX && vs[n] == 0) {
-                        out.push(f as u32);
-                    }
+        let scan = |k: usize, out: &mut Vec<u32>| {
+            for f in k * plane..(k + 1) * plane {
+                if vs[f] != 0 && neighbours(f).iter().any(|&n| n != usize::MAX && vs[n] == 0) {
+                    out.push(f as u32);
                 }
-                out
-            })
-            .collect();
+            }
+        };
         frontier.clear();
-        for p in parts {
-            frontier.extend_from_slice(&p);
+        if plane * nz < SERIAL_FACES * 4 {
+            for k in 0..nz {
+                scan(k, frontier);
+            }
+        } else {
+            let parts: Vec<Vec<u32>> = (0..nz)
+                .into_par_iter()
+                .map(|k| {
+                    let mut out = Vec::new();
+                    scan(k, &mut out);
+                    out
+                })
+                .collect();
+            for p in parts {
+                frontier.extend_from_slice(&p);
+            }
         }
     }
     for ring in 1..=layers.min(250) {
+        // The unknown neighbours of the last ring, each once (marked as queued).
         next.clear();
         for &f in frontier.iter() {
             for n in neighbours(f as usize) {
                 if n != usize::MAX && valid[n] == 0 {
+                    valid[n] = QUEUED;
                     next.push(n as u32);
                 }
             }
@@ -272,28 +304,124 @@ pub(crate) fn extrapolate(
         if next.is_empty() {
             break;
         }
-        next.sort_unstable();
-        next.dedup();
         let (us, vs) = (&*u, &*valid);
-        let vals: Vec<f32> = next
-            .par_iter()
-            .map(|&f| {
-                let mut sum = 0.0f32;
-                let mut cnt = 0u32;
-                for n in neighbours(f as usize) {
-                    if n != usize::MAX && vs[n] != 0 && (vs[n] as u32) <= ring {
-                        sum += us[n];
-                        cnt += 1;
-                    }
+        // A queued face (QUEUED > ring) does not count: only faces valid before the ring.
+        let mean = |f: u32| {
+            let mut sum = 0.0f32;
+            let mut cnt = 0u32;
+            for n in neighbours(f as usize) {
+                if n != usize::MAX && vs[n] != 0 && (vs[n] as u32) <= ring {
+                    sum += us[n];
+                    cnt += 1;
                 }
-                // cnt ≥ 1: f was reached from a face valid before this ring.
-                sum / cnt.max(1) as f32
-            })
-            .collect();
-        for (&f, v) in next.iter().zip(vals) {
+            }
+            // cnt ≥ 1: f was reached from a face valid before this ring.
+            sum / cnt.max(1) as f32
+        };
+        values.clear();
+        if next.len() < SERIAL_FACES {
+            values.extend(next.iter().map(|&f| mean(f)));
+        } else {
+            next.par_iter().map(|&f| mean(f)).collect_into_vec(values);
+        }
+        for (&f, &v) in next.iter().zip(values.iter()) {
             u[f as usize] = v;
             valid[f as usize] = (ring + 1) as u8;
         }
         core::mem::swap(frontier, next);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use spindrift_core::rng::{uniform, Counter};
+
+    /// Jacobi extrapolation over the whole array, ring by ring: every unknown face with a
+    /// neighbour valid before the ring takes the mean of those neighbours (in neighbour
+    /// order −x, +x, −y, +y, −z, +z).
+    fn extrapolate_by_sweeps(d: [u32; 3], u: &mut [f32], valid: &mut [u8], layers: u32) {
+        let (nx, ny, nz) = (d[0] as i64, d[1] as i64, d[2] as i64);
+        for ring in 1..=layers.min(250) {
+            let (us, vs) = (u.to_vec(), valid.to_vec());
+            for k in 0..nz {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let f = (i + nx * (j + ny * k)) as usize;
+                        if vs[f] != 0 {
+                            continue;
+                        }
+                        let (mut sum, mut cnt) = (0.0f32, 0u32);
+                        for (di, dj, dk) in [
+                            (-1, 0, 0),
+                            (1, 0, 0),
+                            (0, -1, 0),
+                            (0, 1, 0),
+                            (0, 0, -1),
+                            (0, 0, 1),
+                        ] {
+                            let (a, b, c) = (i + di, j + dj, k + dk);
+                            if a < 0 || b < 0 || c < 0 || a >= nx || b >= ny || c >= nz {
+                                continue;
+                            }
+                            let n = (a + nx * (b + ny * c)) as usize;
+                            if vs[n] != 0 {
+                                sum += us[n];
+                                cnt += 1;
+                            }
+                        }
+                        if cnt > 0 {
+                            u[f] = sum / cnt as f32;
+                            valid[f] = (ring + 1) as u8;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn extrapolation_is_the_whole_array_sweep_bit_for_bit() {
+        let r = |i: usize, k: u32| {
+            uniform(Counter {
+                seed: 7,
+                frame: k,
+                node: i as u32,
+                index: 0,
+            })
+        };
+        let mut scratch = ExtrapolationScratch::default();
+        // Small arrays (one thread), one-wide axes, and 48³ with a sparse mask: its first
+        // rings are over the serial limit, so the parallel paths run too.
+        for (case, (d, density)) in [
+            ([9u32, 7, 5], 0.2f32),
+            ([1, 6, 4], 0.3),
+            ([12, 1, 1], 0.1),
+            ([5, 5, 5], 0.0),
+            ([5, 5, 5], 1.0),
+            ([48, 48, 48], 0.05),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let n = (d[0] * d[1] * d[2]) as usize;
+            for layers in [0u32, 1, 3, 7, 300] {
+                let valid0: Vec<u8> = (0..n)
+                    .map(|i| (r(i, case as u32) < density) as u8)
+                    .collect();
+                // Unknown faces hold stale values, which extrapolation overwrites or keeps.
+                let u0: Vec<f32> = (0..n).map(|i| r(i, 50 + case as u32) * 8.0 - 4.0).collect();
+                let (mut u, mut valid) = (u0.clone(), valid0.clone());
+                extrapolate(d, &mut u, &mut valid, layers, &mut scratch);
+                let (mut ur, mut vr) = (u0, valid0);
+                extrapolate_by_sweeps(d, &mut ur, &mut vr, layers);
+                assert_eq!(valid, vr, "case {case}, {layers} rings: ring numbers");
+                let (a, b): (Vec<u32>, Vec<u32>) = (
+                    u.iter().map(|x| x.to_bits()).collect(),
+                    ur.iter().map(|x| x.to_bits()).collect(),
+                );
+                assert!(a == b, "case {case}, {layers} rings: values differ");
+            }
+        }
     }
 }
