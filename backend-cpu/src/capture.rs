@@ -14,12 +14,13 @@
 //! stops at the first particle with `g − √(r·r) ≥` the pixel's best depth so far.
 //!
 //! ## Velocity (`Σ W·v / Σ W`, summed in row order, then particle index)
-//! A particle more than `h` below the deepest surface within the kernel's reach of its pixel
-//! has weight 0 everywhere; in a cell sorted by `g` those form the tail, so a row's
-//! candidates are the heads of its cells. The candidates of each row are put in particle
-//! order and splatted into the pixels of their [`CaptureParams::footprint`] with
-//! [`velocity_weight`], in rows top to bottom: every pixel sums the same terms in the same
-//! order as a splat of all active particles in (row, index) order would.
+//! A particle more than `h` below every surface point within the kernel's reach of its
+//! cell has weight 0 everywhere; in a cell sorted by `g` those form the tail, so only the
+//! heads of the cells take part (the cut is at the deepest surface in reach, with the
+//! rounding margin). Each row's heads are put in particle order once; each band of pixel
+//! rows then splats the rows of heads that reach it, top to bottom, into its pixels with
+//! [`velocity_weight`]: every pixel sums the same terms in the same order as a splat of
+//! all active particles in (row, index) order would, without a sort per pixel.
 //!
 //! ## Peeling
 //! [`peel_test`] against the layer at the particle's own pixel, which is its cell's pixel.
@@ -37,9 +38,6 @@ use spindrift_core::capture::{
     surface_point, velocity_weight, Capture, CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::{is_fluid, EMPTY};
-
-/// Rows per parallel band.
-pub const BAND: usize = 16;
 
 /// One captured layer on the host: world-unit depth (`f32::INFINITY` where no fluid) and
 /// 3 floats of velocity per pixel (0 where no fluid) — what
@@ -287,8 +285,31 @@ fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &m
     });
 }
 
+/// A particle that can carry weight at some pixel (a "head" of its cell), with what the
+/// splat needs of it.
+#[derive(Clone, Copy, Debug)]
+struct Head {
+    pos: [f32; 3],
+    vel: [f32; 3],
+    index: u32,
+    /// The column of its cell.
+    x: u32,
+}
+
+/// Pixel rows per band of the velocity splat (a band writes its rows only).
+const SPLAT_BAND: usize = 4;
+
 /// Velocity pass: the kernel-weighted mean velocity at each fluid pixel's surface point
 /// (3 floats per pixel, 0 where no fluid).
+///
+/// A splat of the cells' heads: a particle carries weight only within `h` of a surface
+/// point, so in a cell sorted by `g` the particles from the first one with `g − D ≥ M`
+/// on carry none — `D` the deepest surface within reach of the cell, `M` the rounding
+/// margin at the deepest surface of the layer (the depth pass's bound, with the surface
+/// for the sphere). Each row's heads are put in particle order once; then each band of
+/// pixel rows takes the rows of heads that reach it in order, top to bottom, and adds
+/// their terms into its pixels: every pixel sums the terms of the splat of all active
+/// particles, in its (row, index) order.
 fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
@@ -299,76 +320,146 @@ fn capture_velocity(
     let (w, hgt) = (p.width as usize, p.height as usize);
     let (cam, h) = (p.camera_y, p.kernel_radius);
     let k = reach_cells(p, h);
-    // Cell offsets whose nearest point lies at least h from the pixel centre hold no
-    // particle within h (the slack covers the rounding of `x / s`).
-    let hs = h / p.pixel_size;
     let hh = h * h;
+    // Cell offsets whose nearest point lies at least h from the pixel centre hold no
+    // particle within h (the slack covers the rounding of `x / s`): per row offset, the
+    // column offsets in reach.
+    let hs = h / p.pixel_size;
     let gap = |o: usize| (o as f32 - 0.5 - FOOTPRINT_SLACK).max(0.0);
-    let far: Vec<bool> = (0..(k + 1) * (k + 1))
-        .map(|o| {
-            let (a, b) = (gap(o % (k + 1)), gap(o / (k + 1)));
-            a * a + b * b >= hs * hs * (1.0 + 1e-3)
+    let reach: Vec<usize> = (0..=k)
+        .map(|dz| {
+            (0..=k)
+                .take_while(|&dx| {
+                    let (a, b) = (gap(dx), gap(dz));
+                    a * a + b * b < hs * hs * (1.0 + 1e-3)
+                })
+                .count()
         })
         .collect();
-    velocity
-        .par_chunks_mut(3 * w)
+    // The deepest fluid surface within k cells of each cell (−∞ where none): a separable
+    // max over rows, then columns.
+    let mut dmax_rows = vec![f32::NEG_INFINITY; w * hgt];
+    dmax_rows
+        .par_chunks_mut(w)
         .enumerate()
         .for_each(|(z, row)| {
-            row.fill(0.0);
-            let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
-            let mut terms: Vec<(u32, f32)> = Vec::new();
+            let src = &depth[z * w..(z + 1) * w];
+            for (x, o) in row.iter_mut().enumerate() {
+                let (x0, x1) = (x.saturating_sub(k), (x + k).min(w - 1));
+                for &d in &src[x0..=x1] {
+                    if is_fluid(d) && d > *o {
+                        *o = d;
+                    }
+                }
+            }
+        });
+    let mut dmax = vec![f32::NEG_INFINITY; w * hgt];
+    dmax.par_chunks_mut(w).enumerate().for_each(|(z, row)| {
+        let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
+        for cz in z0..=z1 {
+            for (o, &d) in row.iter_mut().zip(&dmax_rows[cz * w..(cz + 1) * w]) {
+                if d > *o {
+                    *o = d;
+                }
+            }
+        }
+    });
+    drop(dmax_rows);
+    // The margin of the gather's test `g − d ≥ m` (no weight), at the largest |d|.
+    let dabs = depth
+        .iter()
+        .filter(|d| is_fluid(**d))
+        .fold(0.0f32, |a, d| a.max(d.abs()));
+    let margin = h * (1.0 + 1e-3) + 8.0 * f32::EPSILON * (cam.abs() + 2.0 * dabs + 2.0 * h);
+    // Each row's heads in particle order.
+    let heads: Vec<Vec<Head>> = (0..hgt)
+        .into_par_iter()
+        .map(|z| {
+            let mut out = Vec::new();
             for x in 0..w {
-                let d = depth[z * w + x];
-                if !is_fluid(d) {
+                let c = z * w + x;
+                let top = dmax[c];
+                if top == f32::NEG_INFINITY {
                     continue;
                 }
-                let (x0, x1) = (x.saturating_sub(k), (x + k).min(w - 1));
-                let (px, pz) = p.pixel_centre(x as u32, z as u32);
-                let s = surface_point(cam, px, pz, d);
-                // A particle whose depth `g` differs from the surface's by h or more (with a
-                // margin over the rounding of g, d and the distance) has weight 0.
-                // (|g| ≤ |d| + |g − d| bounds the rounding of g where it matters.)
-                let m =
-                    h * (1.0 + 1e-3) + 8.0 * f32::EPSILON * (cam.abs() + 2.0 * d.abs() + 2.0 * h);
-                let (mut acc, mut ws) = ([0.0f32; 3], 0.0f32);
-                // Rows top to bottom; within a row, particle order: the splat's order.
-                for cz in z0..=z1 {
-                    terms.clear();
-                    for cx in x0..=x1 {
-                        if far[cz.abs_diff(z) * (k + 1) + cx.abs_diff(x)] {
+                for sl in bins.active(c) {
+                    if sl.g(cam) - top >= margin {
+                        break;
+                    }
+                    out.push(Head {
+                        pos: sl.pos,
+                        vel: vel(sl.index as usize),
+                        index: sl.index,
+                        x: x as u32,
+                    });
+                }
+            }
+            out.sort_unstable_by_key(|hd| hd.index);
+            out
+        })
+        .collect();
+    drop(dmax);
+    velocity
+        .par_chunks_mut(3 * w * SPLAT_BAND)
+        .enumerate()
+        .for_each(|(band, out)| {
+            let z_lo = band * SPLAT_BAND;
+            let z_hi = (z_lo + SPLAT_BAND).min(hgt);
+            // The band's surface points (y = NaN: no fluid) and sums.
+            let mut sp = vec![[0.0f32; 3]; (z_hi - z_lo) * w];
+            for z in z_lo..z_hi {
+                for x in 0..w {
+                    let d = depth[z * w + x];
+                    let (px, pz) = p.pixel_centre(x as u32, z as u32);
+                    sp[(z - z_lo) * w + x] = if is_fluid(d) {
+                        surface_point(cam, px, pz, d)
+                    } else {
+                        [px, f32::NAN, pz]
+                    };
+                }
+            }
+            let mut ws = vec![0.0f32; (z_hi - z_lo) * w];
+            out.fill(0.0);
+            // Rows of heads top to bottom; in a row, particle order.
+            for (cz, row) in heads
+                .iter()
+                .enumerate()
+                .take((z_hi - 1 + k).min(hgt - 1) + 1)
+                .skip(z_lo.saturating_sub(k))
+            {
+                let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
+                for hd in row {
+                    let cx = hd.x as usize;
+                    for z in r0..=r1 {
+                        let e = reach[z.abs_diff(cz)];
+                        if e == 0 {
                             continue;
                         }
-                        for sl in bins.active(cz * w + cx) {
-                            let g = sl.g(cam);
-                            if g - d >= m {
-                                break;
-                            }
-                            if d - g >= m {
-                                continue;
-                            }
-                            // `1 − d²/h² > 0` needs `d² < h²`: the division only then.
-                            let d2 = distance2(sl.pos, s);
+                        let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
+                        let base = (z - z_lo) * w;
+                        for x in x0..=x1 {
+                            let l = base + x;
+                            // NaN (no fluid) fails the test.
+                            let d2 = distance2(hd.pos, sp[l]);
                             if d2 < hh {
                                 let wt = velocity_weight(d2, h);
                                 if wt > 0.0 {
-                                    terms.push((sl.index, wt));
+                                    let a = &mut out[3 * l..3 * l + 3];
+                                    a[0] += wt * hd.vel[0];
+                                    a[1] += wt * hd.vel[1];
+                                    a[2] += wt * hd.vel[2];
+                                    ws[l] += wt;
                                 }
                             }
                         }
                     }
-                    terms.sort_unstable_by_key(|t| t.0);
-                    for &(i, wt) in &terms {
-                        let v = vel(i as usize);
-                        acc[0] += wt * v[0];
-                        acc[1] += wt * v[1];
-                        acc[2] += wt * v[2];
-                        ws += wt;
-                    }
                 }
-                if ws > 0.0 {
-                    let inv = 1.0 / ws;
+            }
+            for (l, &s) in ws.iter().enumerate() {
+                if s > 0.0 {
+                    let inv = 1.0 / s;
                     for c in 0..3 {
-                        row[3 * x + c] = acc[c] * inv;
+                        out[3 * l + c] *= inv;
                     }
                 }
             }

@@ -156,6 +156,24 @@ impl Stencil {
     pub fn weight(&self, a: usize, b: usize, c: usize) -> f32 {
         self.w[0][a] * self.w[1][b] * self.w[2][c]
     }
+
+    /// The flat indices of the eight corners in an array of dims `d` (x fastest, as
+    /// [`MacGrid::face_index`]), corner `(a, b, c)` at `4c + 2b + a`: the order every
+    /// interpolation and particle-to-grid sums in.
+    #[inline(always)]
+    pub fn corners(&self, d: [u32; 3]) -> [usize; 8] {
+        let (d0, d1) = (d[0] as usize, d[1] as usize);
+        let mut out = [0usize; 8];
+        for c in 0..2 {
+            for b in 0..2 {
+                let row = d0 * (self.idx[1][b] as usize + d1 * self.idx[2][c] as usize);
+                for a in 0..2 {
+                    out[4 * c + 2 * b + a] = self.idx[0][a] as usize + row;
+                }
+            }
+        }
+        out
+    }
 }
 
 /// One axis of a stencil: the sample coordinate `x` (in face units) clamped to an array
@@ -213,27 +231,10 @@ pub fn stencils(grid: &MacGrid, p: [f32; 3]) -> [Stencil; 3] {
     out
 }
 
-/// The flat indices of a stencil's eight corners in an array of dims `d` ([`MacGrid::face_dims`]),
-/// in the order `(a, b, c)` with `a` fastest: the order every interpolation sums in.
-#[inline(always)]
-fn corners(s: &Stencil, d: [u32; 3]) -> [usize; 8] {
-    let (d0, d1) = (d[0] as usize, d[1] as usize);
-    let mut out = [0usize; 8];
-    for c in 0..2 {
-        for b in 0..2 {
-            let row = d0 * (s.idx[1][b] as usize + d1 * s.idx[2][c] as usize);
-            for a in 0..2 {
-                out[4 * c + 2 * b + a] = s.idx[0][a] as usize + row;
-            }
-        }
-    }
-    out
-}
-
 /// [`interpolate`] with the stencil already known: component `axis` of `field`.
 #[inline(always)]
 pub fn interpolate_at(grid: &MacGrid, axis: usize, s: &Stencil, field: &[f32]) -> f32 {
-    let i = corners(s, grid.face_dims(axis));
+    let i = s.corners(grid.face_dims(axis));
     let mut acc = 0.0f32;
     for c in 0..2 {
         for b in 0..2 {
@@ -248,7 +249,7 @@ pub fn interpolate_at(grid: &MacGrid, axis: usize, s: &Stencil, field: &[f32]) -
 /// [`interpolate2`] with the stencil already known.
 #[inline(always)]
 pub fn interpolate2_at(grid: &MacGrid, axis: usize, s: &Stencil, f: &[f32], g: &[f32]) -> [f32; 2] {
-    let i = corners(s, grid.face_dims(axis));
+    let i = s.corners(grid.face_dims(axis));
     let mut acc = [0.0f32; 2];
     for c in 0..2 {
         for b in 0..2 {

@@ -111,17 +111,16 @@ pub(crate) fn p2g(
             let v = vel[p];
             let sts = stencils(g, x);
             for (a, st) in sts.iter().enumerate() {
-                let d = g.face_dims(a);
+                // The slab's buffer starts at z-slice `base[a]`.
+                let mut local = *st;
+                local.idx[2] = local.idx[2].map(|k| k - base[a]);
+                let l = local.corners(g.face_dims(a));
                 let buf = &mut acc[a];
                 for c in 0..2 {
-                    let kk = st.idx[2][c] - base[a];
                     for b in 0..2 {
                         for aa in 0..2 {
                             let w = st.weight(aa, b, c);
-                            let l = st.idx[0][aa] as usize
-                                + d[0] as usize
-                                    * (st.idx[1][b] as usize + d[1] as usize * kk as usize);
-                            let e = &mut buf[l];
+                            let e = &mut buf[l[4 * c + 2 * b + aa]];
                             e[0] += w * v[a];
                             e[1] += w;
                         }
