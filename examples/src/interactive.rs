@@ -1,8 +1,10 @@
 //! `spindrift bench interactive`: the whole pipeline of a small dam break at interactive
 //! size — 64×32×16 cells (36,864 particles), #D = 4, whitewater on, no files written — timed
-//! frame by frame as an engine would call it (`Pipeline::step_frame`). Prints the median
-//! frame time, the frames per second it allows and the per-stage medians; `fps=<number>`
-//! last, for scripts.
+//! frame by frame as an engine would call it, in both schedules: `Pipeline::step_frame`
+//! (FLIP, then the enhancer) and `Pipeline::step_frame_overlapped` (the enhancer of a frame
+//! beside the FLIP of the next; the same outputs). Prints the median frame time of each,
+//! the per-stage medians and the FLIP stages; `fps=<number>` last (the overlapped
+//! schedule's), for scripts.
 
 use crate::backend::BackendChoice;
 use crate::bench::median;
@@ -37,17 +39,40 @@ pub fn scene(a: &InteractiveArgs) -> Result<Scene> {
     Ok(scene::load("dam-break", &sets)?)
 }
 
+/// Frame times and stats of the sequential schedule, then of the overlapped one.
+type Timed = [Vec<(f64, FrameStats)>; 2];
+
 fn time_frames<B: AnalysisBackend>(
+    mut make: impl FnMut() -> Result<Pipeline<B>>,
+    a: &InteractiveArgs,
+) -> Result<Timed>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+    spindrift_pipeline::enhancer::Enhancer<B>: Send,
+{
+    Ok([
+        time_schedule(make()?, a, false)?,
+        time_schedule(make()?, a, true)?,
+    ])
+}
+
+fn time_schedule<B: AnalysisBackend>(
     mut p: Pipeline<B>,
     a: &InteractiveArgs,
+    overlapped: bool,
 ) -> Result<Vec<(f64, FrameStats)>>
 where
     B::Error: std::error::Error + Send + Sync + 'static,
+    spindrift_pipeline::enhancer::Enhancer<B>: Send,
 {
     let mut out = Vec::with_capacity(a.frames as usize);
     for k in 0..a.warmup + a.frames {
         let t = Instant::now();
-        let fo = p.step_frame()?;
+        let fo = if overlapped {
+            p.step_frame_overlapped()?
+        } else {
+            p.step_frame()?
+        };
         let ms = t.elapsed().as_secs_f64() * 1e3;
         if k >= a.warmup {
             out.push((ms, fo.stats));
@@ -67,26 +92,37 @@ pub fn main(backend: BackendChoice, a: &InteractiveArgs) -> Result<()> {
         (s.capture.width, s.capture.height),
         s.layers,
     );
-    let frames = match backend {
-        BackendChoice::Cpu => time_frames(Pipeline::new(s)?, a)?,
+    let [seq, frames] = match backend {
+        BackendChoice::Cpu => time_frames(|| Ok(Pipeline::new(s.clone())?), a)?,
         BackendChoice::Wgpu => {
             #[cfg(feature = "wgpu")]
             {
-                let mut p = Pipeline::with_backend(s, spindrift_wgpu::WgpuBackend::new()?)?;
-                p.use_gpu_capture();
-                p.use_gpu_diffuse()?;
-                time_frames(p, a)?
+                time_frames(
+                    || {
+                        let b = spindrift_wgpu::WgpuBackend::new()?;
+                        let mut p = Pipeline::with_backend(s.clone(), b)?;
+                        p.use_gpu_capture();
+                        p.use_gpu_diffuse()?;
+                        Ok(p)
+                    },
+                    a,
+                )?
             }
             #[cfg(not(feature = "wgpu"))]
             return Err(crate::backend::wgpu_unavailable());
         }
     };
-    let med = |f: &dyn Fn(&(f64, FrameStats)) -> f64| median(frames.iter().map(f).collect());
-    let mut whole: Vec<f64> = frames.iter().map(|f| f.0).collect();
-    whole.sort_by(f64::total_cmp);
-    let frame = median(whole.clone());
-    let p90 = whole[(whole.len() * 9 / 10).min(whole.len() - 1)];
-    let alive = frames
+    // The sequential schedule gives the stage split (the stages do not overlap there).
+    let med = |f: &dyn Fn(&(f64, FrameStats)) -> f64| median(seq.iter().map(f).collect());
+    let whole = |fr: &[(f64, FrameStats)]| {
+        let mut v: Vec<f64> = fr.iter().map(|f| f.0).collect();
+        v.sort_by(f64::total_cmp);
+        let p90 = v[(v.len() * 9 / 10).min(v.len() - 1)];
+        (median(v), p90)
+    };
+    let (seq_frame, seq_p90) = whole(&seq);
+    let (frame, p90) = whole(&frames);
+    let alive = seq
         .iter()
         .map(|f| f.1.diffuse.spray + f.1.diffuse.foam + f.1.diffuse.bubble)
         .max()
@@ -103,11 +139,12 @@ pub fn main(backend: BackendChoice, a: &InteractiveArgs) -> Result<()> {
         a.warmup,
     );
     println!(
-        "frame median {frame:.1} ms (p90 {p90:.1}) = FLIP {:.1} + CAP {:.1} + AN {:.1} + DP {:.1} ms (medians; the rest is bookkeeping)",
+        "sequential: frame median {seq_frame:.1} ms (p90 {seq_p90:.1}) = FLIP {:.1} + CAP {:.1} + AN {:.1} + DP {:.1} ms (medians; the rest is bookkeeping), {:.1} fps",
         med(&|f| f.1.flip),
         med(&|f| f.1.capture + f.1.peel),
         med(&|f| f.1.an + f.1.and_ + f.1.anl),
         med(&|f| f.1.dp),
+        1e3 / seq_frame,
     );
     println!(
         "FLIP stages: sort {:.1} + p2g {:.1} + extrapolate {:.1} + pressure {:.1} (pcg {:.1}) + g2p {:.1} + advect {:.1} ms; {:.0} substeps",
@@ -120,6 +157,28 @@ pub fn main(backend: BackendChoice, a: &InteractiveArgs) -> Result<()> {
         med(&|f| f.1.flip_stages.advect),
         med(&|f| f.1.substeps as f64),
     );
+    // Both schedules give the same frames: checked here on what they report.
+    let same = seq.iter().zip(&frames).all(|(x, y)| {
+        (
+            x.1.frame,
+            x.1.fluid_particles,
+            x.1.diffuse,
+            &x.1.fluid_pixels,
+        ) == (
+            y.1.frame,
+            y.1.fluid_particles,
+            y.1.diffuse,
+            &y.1.fluid_pixels,
+        )
+    });
+    println!(
+        "overlapped (enhancer of frame n beside the FLIP of frame n + 1): frame median {frame:.1} ms (p90 {p90:.1}), {:.1} fps; {}",
+        1e3 / frame,
+        if same { "same frames" } else { "FRAMES DIFFER" },
+    );
+    if !same {
+        bail!("the overlapped schedule gave other frames than the sequential one");
+    }
     println!("fps={:.1}", 1e3 / frame);
     Ok(())
 }

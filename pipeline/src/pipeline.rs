@@ -18,7 +18,7 @@ use spindrift_cpu::capture::LayerCapture;
 use spindrift_cpu::diffuse::{
     Aabb, Collider, DiffuseConfig, DiffuseParticle, ProjectedGrid, SceneGeometry,
 };
-use spindrift_cpu::flip::{FlipSolver, StepTimings};
+use spindrift_cpu::flip::{FlipSolver, FrameReport, ParticleCounters, SolidsAt, StepTimings};
 use spindrift_cpu::CpuBackend;
 use std::time::Instant;
 
@@ -111,6 +111,10 @@ pub struct Pipeline<B: AnalysisBackend = CpuBackend> {
     scene: Scene,
     solver: FlipSolver,
     enhancer: Enhancer<B>,
+    /// A frame the solver has simulated and the enhancer not yet processed (overlapped
+    /// stepping, [`Pipeline::step_frame_overlapped`]).
+    /// (An error of that frame's simulation waits here for the next call.)
+    pending: Option<Result<Pending, Error>>,
 }
 
 /// The solver's solids as a collider for the diffuse particles.
@@ -120,6 +124,131 @@ impl Collider for SolverSolids<'_> {
     fn sdf(&self, p: Vec3) -> f32 {
         self.0.solid_distance(p.to_array())
     }
+}
+
+/// The solids of a simulated frame, detached from the solver, as a collider.
+struct FrameSolids<'a>(&'a SolidsAt);
+
+impl Collider for FrameSolids<'_> {
+    fn sdf(&self, p: Vec3) -> f32 {
+        self.0.distance(p.to_array())
+    }
+}
+
+/// What a frame's stats need of the solver, read right after its `advance_frame`.
+struct Simulated {
+    report: FrameReport,
+    ms: f64,
+    time: f64,
+    fluid_particles: usize,
+    max_speed: f32,
+    front_x: Option<f32>,
+    counters: ParticleCounters,
+}
+
+impl Simulated {
+    /// Advances the solver one frame of `s` (frame index `frame` for errors).
+    fn run(solver: &mut FlipSolver, s: &Scene, frame: u32) -> Result<Self, Error> {
+        let clock = Instant::now();
+        let report = solver
+            .advance_frame((1.0 / s.fps) as f32)
+            .map_err(|e| Error::Flip(e).in_frame(frame))?;
+        let ms = ms(clock);
+        let floor = 2.0 * s.particle_diameter;
+        let front_x = solver
+            .positions()
+            .iter()
+            .filter(|p| p[1] <= floor)
+            .map(|p| p[0])
+            .reduce(f32::max);
+        Ok(Self {
+            report,
+            ms,
+            time: solver.time(),
+            fluid_particles: solver.particle_count(),
+            max_speed: solver.max_speed(),
+            front_x,
+            counters: solver.counters(),
+        })
+    }
+}
+
+/// A simulated frame with its own copy of the particles and solids, waiting for the
+/// enhancer while the solver runs the next one.
+struct Pending {
+    sim: Simulated,
+    pos: Vec<[f32; 3]>,
+    vel: Vec<[f32; 3]>,
+    solids: SolidsAt,
+}
+
+impl Pending {
+    fn take(sim: Simulated, solver: &FlipSolver) -> Self {
+        Self {
+            sim,
+            pos: solver.positions().to_vec(),
+            vel: solver.velocities().to_vec(),
+            solids: solver.solids_now(),
+        }
+    }
+}
+
+/// The enhancer over one simulated frame, and its output.
+fn enhance<B: AnalysisBackend>(
+    enhancer: &mut Enhancer<B>,
+    s: &Scene,
+    sim: Simulated,
+    pos: &[[f32; 3]],
+    vel: &[[f32; 3]],
+    solids: Option<&dyn Collider>,
+) -> Result<FrameOutput, Error>
+where
+    B::Error: std::error::Error + Send + Sync + 'static,
+{
+    let frame = enhancer.frame();
+    let collider = if s.solids.is_empty() { None } else { solids };
+    let e = enhancer.process(pos, vel, collider)?;
+    let (flip, c, t) = (&sim.report, sim.counters, e.times);
+    let stats = FrameStats {
+        frame,
+        time: sim.time,
+        fluid_particles: sim.fluid_particles,
+        diffuse: e.diffuse,
+        dropped_seeds: e.dropped_seeds,
+        born: e.born,
+        born_centroid: e.born_centroid,
+        diffuse_backend: e.diffuse_backend,
+        max_speed: sim.max_speed,
+        front_x: sim.front_x,
+        layers: s.layers,
+        flip: sim.ms,
+        an: t.an,
+        // DP: the whole diffuse stage; DPP: the same when it seeds from peeled layers.
+        dp: t.dp,
+        and_: t.and_,
+        anl: t.anl,
+        dpp: t.dpp,
+        capture: t.capture,
+        peel: t.peel,
+        substeps: flip.substeps,
+        pcg_iterations: flip.pcg_iterations,
+        pcg_max_iterations: flip.pcg_max_iterations,
+        pcg_residual: flip.pcg_max_residual,
+        pressure_cells: flip.pressure_cells,
+        pressure_released: flip.pressure_released,
+        fluid_pixels: e.layers.iter().map(|l| l.fluid_pixels()).collect(),
+        emitted: c.emitted,
+        left_domain: c.left_domain,
+        lost_in_solid: c.lost_in_solid,
+        solid_pushouts: flip.solid_pushouts,
+        flip_stages: flip.timings.scaled(1e3),
+    };
+    Ok(FrameOutput {
+        frame,
+        layers: e.layers,
+        y: e.y,
+        stats,
+    })
 }
 
 /// The diffuse system's configuration from the scene's `[diffuse]` section, with the
@@ -202,6 +331,7 @@ where
             scene,
             solver,
             enhancer,
+            pending: None,
         })
     }
 
@@ -226,74 +356,64 @@ where
     }
 
     /// Runs one frame: FLIP, then capture and peeling, analysis and the diffuse stage.
+    /// After [`Self::step_frame_overlapped`] it first processes the frame that call left
+    /// simulated (and simulates nothing), so the outputs come in order either way.
     pub fn step_frame(&mut self) -> Result<FrameOutput, Error> {
-        let s = &self.scene;
-        let frame = self.enhancer.frame();
-        let clock = Instant::now();
-        let flip = self
-            .solver
-            .advance_frame((1.0 / s.fps) as f32)
-            .map_err(|e| Error::Flip(e).in_frame(frame))?;
-        let flip_ms = ms(clock);
+        if let Some(p) = self.pending.take() {
+            let p = p?;
+            let solids = FrameSolids(&p.solids);
+            return enhance(
+                &mut self.enhancer,
+                &self.scene,
+                p.sim,
+                &p.pos,
+                &p.vel,
+                Some(&solids),
+            );
+        }
+        let sim = Simulated::run(&mut self.solver, &self.scene, self.enhancer.frame())?;
         let solids = SolverSolids(&self.solver);
-        let collider: Option<&dyn Collider> = if s.solids.is_empty() {
-            None
-        } else {
-            Some(&solids)
+        let (pos, vel) = (self.solver.positions(), self.solver.velocities());
+        enhance(
+            &mut self.enhancer,
+            &self.scene,
+            sim,
+            pos,
+            vel,
+            Some(&solids),
+        )
+    }
+
+    /// One frame with the two halves overlapped: the enhancer processes the frame the
+    /// solver simulated last (from a copy of its particles and solids) while the solver
+    /// simulates the next, on the same thread pool, so that either fills the cores the
+    /// other leaves idle (the pressure solve runs on one thread). Returns the same
+    /// outputs, bit for bit and in the same order, as [`Self::step_frame`]; the solver is
+    /// one frame ahead ([`Self::solver`] shows the next frame), and the first call
+    /// simulates two frames. Costs a copy of the particles (24 bytes each) per frame.
+    pub fn step_frame_overlapped(&mut self) -> Result<FrameOutput, Error>
+    where
+        Enhancer<B>: Send,
+    {
+        let frame = self.enhancer.frame();
+        let p = match self.pending.take() {
+            Some(p) => p?,
+            None => Pending::take(
+                Simulated::run(&mut self.solver, &self.scene, frame)?,
+                &self.solver,
+            ),
         };
-        let e =
-            self.enhancer
-                .process(self.solver.positions(), self.solver.velocities(), collider)?;
-        let c = self.solver.counters();
-        let floor = 2.0 * s.particle_diameter;
-        let front_x = self
-            .solver
-            .positions()
-            .iter()
-            .filter(|p| p[1] <= floor)
-            .map(|p| p[0])
-            .reduce(f32::max);
-        let t = e.times;
-        let stats = FrameStats {
-            frame,
-            time: self.solver.time(),
-            fluid_particles: self.solver.particle_count(),
-            diffuse: e.diffuse,
-            dropped_seeds: e.dropped_seeds,
-            born: e.born,
-            born_centroid: e.born_centroid,
-            diffuse_backend: e.diffuse_backend,
-            max_speed: self.solver.max_speed(),
-            front_x,
-            layers: s.layers,
-            flip: flip_ms,
-            an: t.an,
-            // DP: the whole diffuse stage; DPP: the same when it seeds from peeled layers.
-            dp: t.dp,
-            and_: t.and_,
-            anl: t.anl,
-            dpp: t.dpp,
-            capture: t.capture,
-            peel: t.peel,
-            substeps: flip.substeps,
-            pcg_iterations: flip.pcg_iterations,
-            pcg_max_iterations: flip.pcg_max_iterations,
-            pcg_residual: flip.pcg_max_residual,
-            pressure_cells: flip.pressure_cells,
-            pressure_released: flip.pressure_released,
-            fluid_pixels: e.layers.iter().map(|l| l.fluid_pixels()).collect(),
-            emitted: c.emitted,
-            left_domain: c.left_domain,
-            lost_in_solid: c.lost_in_solid,
-            solid_pushouts: flip.solid_pushouts,
-            flip_stages: flip.timings.scaled(1e3),
-        };
-        Ok(FrameOutput {
-            frame,
-            layers: e.layers,
-            y: e.y,
-            stats,
-        })
+        let (scene, enhancer, solver) = (&self.scene, &mut self.enhancer, &mut self.solver);
+        let (out, next) = rayon::join(
+            || {
+                let solids = FrameSolids(&p.solids);
+                enhance(enhancer, scene, p.sim, &p.pos, &p.vel, Some(&solids))
+            },
+            || Simulated::run(solver, scene, frame + 1),
+        );
+        // The next frame (or its error) waits for the next call, whatever this one gave.
+        self.pending = Some(next.map(|sim| Pending::take(sim, &self.solver)));
+        out
     }
 }
 

@@ -47,6 +47,25 @@ pub use solids::{HeightField, Solid};
 use pressure::{apply_pressure, PressureSolver, AIR, EMITTER, FLUID};
 use rayon::prelude::*;
 use solids::{face_corners, face_fractions, static_node_phi, SolidSet};
+
+/// The solids of a solver at one time (see [`FlipSolver::solids_now`]).
+#[derive(Clone, Debug)]
+pub struct SolidsAt {
+    set: SolidSet,
+    time: f32,
+}
+
+impl SolidsAt {
+    /// Signed distance to the nearest solid (∞ without solids), as the solver's
+    /// `solid_distance` at that time.
+    pub fn distance(&self, p: [f32; 3]) -> f32 {
+        self.set.sdf(p, self.time).0
+    }
+    /// Whether there are no solids.
+    pub fn is_empty(&self) -> bool {
+        self.set.is_empty()
+    }
+}
 use spindrift_core::flip::{
     advection_substeps, cfl_dt, cfl_speed, face_open_fraction, interpolate_mean_velocity,
     interpolate_velocity, jittered_position, rk2, rk2_from, sphere_sdf, split_substep, MacGrid,
@@ -409,6 +428,15 @@ impl FlipSolver {
     /// Signed distance to the nearest solid at the current time (∞ without solids).
     pub fn solid_distance(&self, p: [f32; 3]) -> f32 {
         self.solids.sdf(p, self.time as f32).0
+    }
+    /// The solids as they stand now, detached from the solver: [`SolidsAt::distance`] is
+    /// [`Self::solid_distance`] at this time while the solver steps on (`Pipeline`'s
+    /// overlapped frames hand it to the diffuse stage of the frame before).
+    pub fn solids_now(&self) -> SolidsAt {
+        SolidsAt {
+            set: self.solids.clone(),
+            time: self.time as f32,
+        }
     }
     /// The largest particle speed (a max-reduction: exact in any order).
     pub fn max_speed(&self) -> f32 {
