@@ -435,10 +435,22 @@ fn capture_velocity(
                         if e == 0 {
                             continue;
                         }
-                        let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
+                        // The squared distance is (dx² + dy²) + dz², rounded at each step:
+                        // at least dx² + dz² rounded (rounding is monotone), so a pixel
+                        // with dx² + dz² ≥ h² has no weight, exactly. dz is the row's.
                         let base = (z - z_lo) * w;
+                        let dz = hd.pos[2] - sp[base][2];
+                        let dz2 = dz * dz;
+                        if !(dz2 < hh) {
+                            continue;
+                        }
+                        let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
                         for x in x0..=x1 {
                             let l = base + x;
+                            let dx = hd.pos[0] - sp[l][0];
+                            if !(dx * dx + dz2 < hh) {
+                                continue;
+                            }
                             // NaN (no fluid) fails the test.
                             let d2 = distance2(hd.pos, sp[l]);
                             if d2 < hh {

@@ -184,7 +184,9 @@ fn axis_stencil(x: f32, n: u32) -> ([u32; 2], [f32; 2]) {
         return ([0, 0], [1.0, 0.0]);
     }
     let g = x.clamp(0.0, (n - 1) as f32);
-    let mut b = crate::math::floorf(g) as u32;
+    // `g` is in [0, n − 1] (or NaN, which converts to 0 as its floor does): truncation is
+    // its floor.
+    let mut b = g as u32;
     if b > n - 2 {
         b = n - 2;
     }
@@ -665,6 +667,30 @@ mod tests {
     }
 
     #[cfg(feature = "alloc")]
+    /// The stencil as first written: per component and axis, a clamped coordinate and
+    /// its floor.
+    fn stencil_by_floor(g: &MacGrid, axis: usize, p: [f32; 3]) -> Stencil {
+        let d = g.face_dims(axis);
+        let mut s = Stencil {
+            idx: [[0; 2]; 3],
+            w: [[1.0, 0.0]; 3],
+        };
+        for a in 0..3 {
+            let off = if a == axis { 0.0 } else { 0.5 };
+            let n = d[a];
+            if n <= 1 {
+                continue;
+            }
+            let x = (p[a] * (1.0 / g.dx) - off).clamp(0.0, (n - 1) as f32);
+            let b = (libm::floorf(x) as u32).min(n - 2);
+            let f = x - b as f32;
+            s.idx[a] = [b, b + 1];
+            s.w[a] = [1.0 - f, f];
+        }
+        s
+    }
+
+    #[cfg(feature = "alloc")]
     #[test]
     fn shared_stencils_are_the_per_component_ones_bit_for_bit() {
         let bits = |s: &Stencil| (s.idx, s.w.map(|p| p.map(f32::to_bits)));
@@ -732,6 +758,8 @@ mod tests {
                 for a in 0..3 {
                     let one = stencil(&g, a, p);
                     assert_eq!(bits(&all[a]), bits(&one), "grid {gi}, axis {a}, {p:?}");
+                    let first = stencil_by_floor(&g, a, p);
+                    assert_eq!(bits(&one), bits(&first), "grid {gi}, axis {a}, {p:?}");
                     let [f, h] = &fields[a];
                     let want = interpolate2_by_corner(&g, a, f, h, p).map(f32::to_bits);
                     assert_eq!(

@@ -8,7 +8,8 @@
 //!   the solver's particles — generic over the analysis backend
 //!   ([`spindrift_core::traits::AnalysisBackend`]; the CPU's by default, the GPU's with the
 //!   `wgpu` feature). [`Pipeline::step_frame`] returns the frame's layers, criterion and
-//!   [`FrameStats`].
+//!   [`FrameStats`]; [`Pipeline::step_frame_overlapped`] the same frames with the enhancer
+//!   of one beside the FLIP of the next.
 //! * [`Enhancer`]: capture, peeling, analysis and the diffuse stage (spray, foam,
 //!   bubbles) over any particles: [`Enhancer::process`] takes a frame's positions and
 //!   velocities.
