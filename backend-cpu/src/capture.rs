@@ -441,14 +441,17 @@ fn capture_velocity(
                         let base = (z - z_lo) * w;
                         let dz = hd.pos[2] - sp[base][2];
                         let dz2 = dz * dz;
-                        if !(dz2 < hh) {
+                        // (NaN is not near.)
+                        let near = dz2 < hh;
+                        if !near {
                             continue;
                         }
                         let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
                         for x in x0..=x1 {
                             let l = base + x;
                             let dx = hd.pos[0] - sp[l][0];
-                            if !(dx * dx + dz2 < hh) {
+                            let near = dx * dx + dz2 < hh;
+                            if !near {
                                 continue;
                             }
                             // NaN (no fluid) fails the test.
