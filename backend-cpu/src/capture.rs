@@ -285,15 +285,12 @@ fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &m
     });
 }
 
-/// A particle that can carry weight at some pixel (a "head" of its cell), with what the
-/// splat needs of it.
+/// A particle that can carry weight at some pixel (a "head" of its cell): its particle
+/// index and its slot in the cells (8 bytes; the splat reads the rest once per head).
 #[derive(Clone, Copy, Debug)]
 struct Head {
-    pos: [f32; 3],
-    vel: [f32; 3],
     index: u32,
-    /// The column of its cell.
-    x: u32,
+    slot: u32,
 }
 
 /// Pixel rows per band of the velocity splat (a band writes its rows only).
@@ -382,15 +379,14 @@ fn capture_velocity(
                 if top == f32::NEG_INFINITY {
                     continue;
                 }
-                for sl in bins.active(c) {
+                let first = bins.live[c] as usize;
+                for (j, sl) in bins.active(c).iter().enumerate() {
                     if sl.g(cam) - top >= margin {
                         break;
                     }
                     out.push(Head {
-                        pos: sl.pos,
-                        vel: vel(sl.index as usize),
                         index: sl.index,
-                        x: x as u32,
+                        slot: (first + j) as u32,
                     });
                 }
             }
@@ -429,7 +425,10 @@ fn capture_velocity(
             {
                 let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
                 for hd in row {
-                    let cx = hd.x as usize;
+                    let pos = bins.slots[hd.slot as usize].pos;
+                    let v = vel(hd.index as usize);
+                    // The column of its cell.
+                    let cx = p.pixel_of(pos[0], pos[2]).0 as usize;
                     for z in r0..=r1 {
                         let e = reach[z.abs_diff(cz)];
                         if e == 0 {
@@ -439,7 +438,7 @@ fn capture_velocity(
                         // at least dx² + dz² rounded (rounding is monotone), so a pixel
                         // with dx² + dz² ≥ h² has no weight, exactly. dz is the row's.
                         let base = (z - z_lo) * w;
-                        let dz = hd.pos[2] - sp[base][2];
+                        let dz = pos[2] - sp[base][2];
                         let dz2 = dz * dz;
                         // (NaN is not near.)
                         let near = dz2 < hh;
@@ -449,20 +448,20 @@ fn capture_velocity(
                         let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
                         for x in x0..=x1 {
                             let l = base + x;
-                            let dx = hd.pos[0] - sp[l][0];
+                            let dx = pos[0] - sp[l][0];
                             let near = dx * dx + dz2 < hh;
                             if !near {
                                 continue;
                             }
                             // NaN (no fluid) fails the test.
-                            let d2 = distance2(hd.pos, sp[l]);
+                            let d2 = distance2(pos, sp[l]);
                             if d2 < hh {
                                 let wt = velocity_weight(d2, h);
                                 if wt > 0.0 {
                                     let a = &mut out[3 * l..3 * l + 3];
-                                    a[0] += wt * hd.vel[0];
-                                    a[1] += wt * hd.vel[1];
-                                    a[2] += wt * hd.vel[2];
+                                    a[0] += wt * v[0];
+                                    a[1] += wt * v[1];
+                                    a[2] += wt * v[2];
                                     ws[l] += wt;
                                 }
                             }
