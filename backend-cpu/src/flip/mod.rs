@@ -27,7 +27,7 @@
 //! fixed order (see `transfer` and `pressure`), so a seeded run is bit-identical for any
 //! number of rayon threads.
 //!
-//! (Over 600 lines by a few: the solver, its accessors and the one step driver that runs
+//! (Over 600 lines by 30: the solver, its accessors and the one step driver that runs
 //! the stages in order, with their docs. The parts live in their own files: `config`
 //! (inputs, configuration, reports), `boundaries` (fractions, cell types, walls, emitters),
 //! `transfer` (p2g/g2p), `pressure`, `motion` (extrapolation, gravity, advection,
@@ -42,30 +42,12 @@ mod transfer;
 
 pub use config::*;
 pub use pressure::{Preconditioner, PressureConfig, PressureReport};
-pub use solids::{HeightField, Solid};
+pub use solids::{HeightField, Solid, SolidsAt};
 
 use pressure::{apply_pressure, PressureSolver, AIR, EMITTER, FLUID};
 use rayon::prelude::*;
 use solids::{face_corners, face_fractions, static_node_phi, SolidSet};
 
-/// The solids of a solver at one time (see [`FlipSolver::solids_now`]).
-#[derive(Clone, Debug)]
-pub struct SolidsAt {
-    set: SolidSet,
-    time: f32,
-}
-
-impl SolidsAt {
-    /// Signed distance to the nearest solid (∞ without solids), as the solver's
-    /// `solid_distance` at that time.
-    pub fn distance(&self, p: [f32; 3]) -> f32 {
-        self.set.sdf(p, self.time).0
-    }
-    /// Whether there are no solids.
-    pub fn is_empty(&self) -> bool {
-        self.set.is_empty()
-    }
-}
 use spindrift_core::flip::{
     advection_substeps, cfl_dt, cfl_speed, face_open_fraction, interpolate_mean_velocity,
     interpolate_velocity, jittered_position, rk2, rk2_from, sphere_sdf, split_substep, MacGrid,
@@ -433,10 +415,7 @@ impl FlipSolver {
     /// [`Self::solid_distance`] at this time while the solver steps on (`Pipeline`'s
     /// overlapped frames hand it to the diffuse stage of the frame before).
     pub fn solids_now(&self) -> SolidsAt {
-        SolidsAt {
-            set: self.solids.clone(),
-            time: self.time as f32,
-        }
+        SolidsAt::new(self.solids.clone(), self.time as f32)
     }
     /// The largest particle speed (a max-reduction: exact in any order).
     pub fn max_speed(&self) -> f32 {

@@ -306,3 +306,25 @@ pub(crate) fn face_theta(
         node_phi[c[3]],
     ])
 }
+
+/// The solids of a solver at one time (see [`super::FlipSolver::solids_now`]).
+#[derive(Clone, Debug)]
+pub struct SolidsAt {
+    set: SolidSet,
+    time: f32,
+}
+
+impl SolidsAt {
+    pub(super) fn new(set: SolidSet, time: f32) -> Self {
+        Self { set, time }
+    }
+    /// Signed distance to the nearest solid (∞ without solids), as the solver's
+    /// `solid_distance` at that time.
+    pub fn distance(&self, p: [f32; 3]) -> f32 {
+        self.set.sdf(p, self.time).0
+    }
+    /// Whether there are no solids.
+    pub fn is_empty(&self) -> bool {
+        self.set.is_empty()
+    }
+}
