@@ -204,18 +204,7 @@ fn update_y_matches_reference() {
                 f[4 * i + 2] as f64,
                 f[4 * i + 3] as f64,
             ];
-            let s64 = match step {
-                YUpdate::Exact { inv_two_mu } => YUpdate::Exact {
-                    inv_two_mu: inv_two_mu as f64,
-                },
-                YUpdate::Explicit { alpha2, mu } => YUpdate::Explicit {
-                    alpha2: alpha2 as f64,
-                    mu: mu as f64,
-                },
-                YUpdate::Brier { kappa } => YUpdate::Brier {
-                    kappa: kappa as f64,
-                },
-            };
+            let s64 = step.to_f64();
             let t64 = [0.5, 0.25, 0.125, 1.0];
             let r = spindrift_core::regression::update_y_pixel(
                 fx,

@@ -176,18 +176,7 @@ pub fn update_y<B: AnalysisBackend>(b: &B, cpu: Option<&CpuBackend>) -> SuiteRes
                 let name = format!("{} {step:?} intercept {intercept}", c.name);
                 let (mut got, dmax) =
                     run_update(b, &c, intercept, step).map_err(e::<B::Error>(STAGE))?;
-                let step64 = match step {
-                    YUpdate::Exact { inv_two_mu } => YUpdate::Exact {
-                        inv_two_mu: inv_two_mu as f64,
-                    },
-                    YUpdate::Explicit { alpha2, mu } => YUpdate::Explicit {
-                        alpha2: alpha2 as f64,
-                        mu: mu as f64,
-                    },
-                    YUpdate::Brier { kappa } => YUpdate::Brier {
-                        kappa: kappa as f64,
-                    },
-                };
+                let step64 = step.to_f64();
                 let f64f = f64s(&c.features);
                 let yp = f64s(&c.y_prev);
                 let mut k = Kernels {

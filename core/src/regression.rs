@@ -256,6 +256,42 @@ pub enum YUpdate<T> {
     },
 }
 
+impl YUpdate<f64> {
+    /// The same update in float32 (what the backends' kernels take).
+    pub fn to_f32(self) -> YUpdate<f32> {
+        match self {
+            Self::Exact { inv_two_mu } => YUpdate::Exact {
+                inv_two_mu: inv_two_mu as f32,
+            },
+            Self::Explicit { alpha2, mu } => YUpdate::Explicit {
+                alpha2: alpha2 as f32,
+                mu: mu as f32,
+            },
+            Self::Brier { kappa } => YUpdate::Brier {
+                kappa: kappa as f32,
+            },
+        }
+    }
+}
+
+impl YUpdate<f32> {
+    /// The same update in float64 (for the references).
+    pub fn to_f64(self) -> YUpdate<f64> {
+        match self {
+            Self::Exact { inv_two_mu } => YUpdate::Exact {
+                inv_two_mu: inv_two_mu as f64,
+            },
+            Self::Explicit { alpha2, mu } => YUpdate::Explicit {
+                alpha2: alpha2 as f64,
+                mu: mu as f64,
+            },
+            Self::Brier { kappa } => YUpdate::Brier {
+                kappa: kappa as f64,
+            },
+        }
+    }
+}
+
 /// Eq. 12 without the clamp, for the stability analysis: the error to the fixed point is
 /// multiplied by `1 − 2α2μ` per step, so it grows once `2α2μ > 2`.
 #[inline]

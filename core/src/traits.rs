@@ -215,18 +215,7 @@ impl<B: Regression> RegressionKernels for BoundKernels<'_, B> {
         Ok(m.to_f64())
     }
     fn update_y(&mut self, theta: &[f64; 4], step: YUpdate<f64>) -> Result<f64, B::Error> {
-        let step = match step {
-            YUpdate::Exact { inv_two_mu } => YUpdate::Exact {
-                inv_two_mu: inv_two_mu as f32,
-            },
-            YUpdate::Brier { kappa } => YUpdate::Brier {
-                kappa: kappa as f32,
-            },
-            YUpdate::Explicit { alpha2, mu } => YUpdate::Explicit {
-                alpha2: alpha2 as f32,
-                mu: mu as f32,
-            },
-        };
+        let step = step.to_f32();
         let d = self.b.update_y(
             self.dims,
             self.features,

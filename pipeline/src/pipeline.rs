@@ -117,16 +117,8 @@ pub struct Pipeline<B: AnalysisBackend = CpuBackend> {
     pending: Option<Result<Pending, Error>>,
 }
 
-/// The solver's solids as a collider for the diffuse particles.
-struct SolverSolids<'a>(&'a FlipSolver);
-
-impl Collider for SolverSolids<'_> {
-    fn sdf(&self, p: Vec3) -> f32 {
-        self.0.solid_distance(p.to_array())
-    }
-}
-
-/// The solids of a simulated frame, detached from the solver, as a collider.
+/// The solids of a simulated frame, detached from the solver, as a collider for the
+/// diffuse particles.
 struct FrameSolids<'a>(&'a SolidsAt);
 
 impl Collider for FrameSolids<'_> {
@@ -372,7 +364,8 @@ where
             );
         }
         let sim = Simulated::run(&mut self.solver, &self.scene, self.enhancer.frame())?;
-        let solids = SolverSolids(&self.solver);
+        let at = self.solver.solids_now();
+        let solids = FrameSolids(&at);
         let (pos, vel) = (self.solver.positions(), self.solver.velocities());
         enhance(
             &mut self.enhancer,

@@ -353,30 +353,6 @@ impl PressureSolver {
         });
     }
 
-    /// `y = A·x` and `xᵀy` on one thread, chunk by chunk: the chunk's rows, then its
-    /// partial sum (as [`chunked_sum`] adds them).
-    fn matvec_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
-        let (diag, coef, nbr) = (&self.diag, &self.coef, &self.nbr);
-        let mut total = 0.0f64;
-        for (k, yc) in y.chunks_mut(CHUNK).enumerate() {
-            let lo = k * CHUNK;
-            for (j, yo) in yc.iter_mut().enumerate() {
-                let c = lo + j;
-                let (nb, cf) = (&nbr[c], &coef[c]);
-                let mut acc = diag[c] * x[c];
-                for slot in 0..6 {
-                    if nb[slot] != NONE {
-                        acc -= cf[slot] * x[nb[slot] as usize];
-                    }
-                }
-                *yo = acc;
-            }
-            let part: f64 = yc.iter().zip(&x[lo..]).map(|(y, x)| x * y).sum();
-            total += part;
-        }
-        total
-    }
-
     /// The block ranges the preconditioner is factored over.
     fn ranges(&self, kind: Preconditioner) -> Vec<(usize, usize)> {
         let m = self.diag.len();
@@ -529,17 +505,10 @@ impl PressureSolver {
         let mut sigma = chunked_sum(m, |rg| rg.map(|i| self.r[i] * self.z[i]).sum());
         let mut resid = bnorm;
         rep.converged = false;
-        // Small systems run on one thread, each pair of passes over a chunk fused (the
-        // chunk's partial sums are the same, added in the same order).
-        let fused = m < PARALLEL_MIN;
         for it in 0..cfg.max_iterations {
             let (s, mut z) = (core::mem::take(&mut self.s), core::mem::take(&mut self.z));
-            let sz = if fused {
-                self.matvec_dot(&s, &mut z)
-            } else {
-                self.matvec(&s, &mut z);
-                chunked_sum(m, |rg| rg.map(|i| s[i] * z[i]).sum())
-            };
+            self.matvec(&s, &mut z);
+            let sz = chunked_sum(m, |rg| rg.map(|i| s[i] * z[i]).sum());
             // A breakdown (sᵀAs ≤ 0 or NaN) ends the iteration: the system is singular here.
             if sz.is_nan() || sz <= 0.0 {
                 self.s = s;
@@ -548,26 +517,11 @@ impl PressureSolver {
                 break;
             }
             let alpha = sigma / sz;
-            if fused {
-                resid = 0.0;
-                for ((x, r), (&si, &zi)) in self
-                    .x
-                    .iter_mut()
-                    .zip(self.r.iter_mut())
-                    .zip(s.iter().zip(&z))
-                {
-                    *x += alpha * si;
-                    *r -= alpha * zi;
-                    // The max of |r| (exact in any order); NaN is skipped as `max_abs` does.
-                    resid = resid.max(r.abs());
-                }
-            } else {
-                for_each_mut(&mut self.x, |i, x| *x += alpha * s[i]);
-                for_each_mut(&mut self.r, |i, r| *r -= alpha * z[i]);
-                resid = max_abs(&self.r);
-            }
+            for_each_mut(&mut self.x, |i, x| *x += alpha * s[i]);
+            for_each_mut(&mut self.r, |i, r| *r -= alpha * z[i]);
             self.s = s;
             self.z = z;
+            resid = max_abs(&self.r);
             rep.iterations = it + 1;
             if resid <= tol {
                 rep.converged = true;
