@@ -256,39 +256,33 @@ pub enum YUpdate<T> {
     },
 }
 
+impl<T> YUpdate<T> {
+    /// The same update with `f` applied to each parameter.
+    pub fn map<U>(self, f: impl Fn(T) -> U) -> YUpdate<U> {
+        match self {
+            Self::Exact { inv_two_mu } => YUpdate::Exact {
+                inv_two_mu: f(inv_two_mu),
+            },
+            Self::Explicit { alpha2, mu } => YUpdate::Explicit {
+                alpha2: f(alpha2),
+                mu: f(mu),
+            },
+            Self::Brier { kappa } => YUpdate::Brier { kappa: f(kappa) },
+        }
+    }
+}
+
 impl YUpdate<f64> {
     /// The same update in float32 (what the backends' kernels take).
     pub fn to_f32(self) -> YUpdate<f32> {
-        match self {
-            Self::Exact { inv_two_mu } => YUpdate::Exact {
-                inv_two_mu: inv_two_mu as f32,
-            },
-            Self::Explicit { alpha2, mu } => YUpdate::Explicit {
-                alpha2: alpha2 as f32,
-                mu: mu as f32,
-            },
-            Self::Brier { kappa } => YUpdate::Brier {
-                kappa: kappa as f32,
-            },
-        }
+        self.map(|x| x as f32)
     }
 }
 
 impl YUpdate<f32> {
     /// The same update in float64 (for the references).
     pub fn to_f64(self) -> YUpdate<f64> {
-        match self {
-            Self::Exact { inv_two_mu } => YUpdate::Exact {
-                inv_two_mu: inv_two_mu as f64,
-            },
-            Self::Explicit { alpha2, mu } => YUpdate::Explicit {
-                alpha2: alpha2 as f64,
-                mu: mu as f64,
-            },
-            Self::Brier { kappa } => YUpdate::Brier {
-                kappa: kappa as f64,
-            },
-        }
+        self.map(f64::from)
     }
 }
 
