@@ -368,10 +368,17 @@ pub fn peel(
 /// Timings of one frame's capture (seconds).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CaptureTimings {
-    /// Binning and the depth and velocity passes of every layer.
+    /// Binning and the depth and velocity passes of every layer (`bin + depth + velocity`
+    /// where those are measured).
     pub capture: f64,
     /// The peeling passes.
     pub peel: f64,
+    /// Of `capture`: the binning of the particles into cells (0 where not measured).
+    pub bin: f64,
+    /// Of `capture`: the depth passes (0 where not measured).
+    pub depth: f64,
+    /// Of `capture`: the velocity passes (0 where not measured).
+    pub velocity: f64,
 }
 
 /// Captures `layers` (#D) depth layers of the particles: layer 0 from all of them, layer
@@ -393,7 +400,8 @@ pub fn capture_frame(
     let mut t = CaptureTimings::default();
     let clock = std::time::Instant::now();
     scratch.bin(p, n, |i| pos[i], |_| true);
-    t.capture += clock.elapsed().as_secs_f64();
+    t.bin = clock.elapsed().as_secs_f64();
+    t.capture += t.bin;
     let mut out: Vec<LayerCapture> = (0..layers)
         .map(|_| LayerCapture {
             depth: vec![0.0; npx],
@@ -445,8 +453,12 @@ fn capture_layers<'a>(
     for (l, ((depth, velocity), k)) in layers.zip(peeled.iter_mut()).enumerate() {
         let clock = std::time::Instant::now();
         capture_depth(p, bins, empty, depth);
+        let d = clock.elapsed().as_secs_f64();
         capture_velocity(p, bins, &vel, depth, velocity);
-        t.capture += clock.elapsed().as_secs_f64();
+        let v = clock.elapsed().as_secs_f64() - d;
+        t.depth += d;
+        t.velocity += v;
+        t.capture += d + v;
         *k = 0;
         if l < last {
             let clock = std::time::Instant::now();

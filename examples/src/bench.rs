@@ -1,7 +1,8 @@
 //! `spindrift bench`: in-process timings. With no subcommand, the paper's Table 1 for the
 //! presets ([`crate::tables`]); `bench table2`, `bench growth`; `bench filter` times the
 //! guided filter on a seeded depth-like image and prints `median_us=<number>` last;
-//! `bench analysis` one layer's analysis on synthetic frames.
+//! `bench analysis` one layer's analysis on synthetic frames; `bench interactive` the
+//! small dam break's frame rate; `bench capture` the capture of one frame.
 
 use crate::backend::BackendChoice;
 use anyhow::{bail, Result};
@@ -29,6 +30,9 @@ pub enum BenchWhat {
     /// The whole pipeline of a 64×32×16 dam break with whitewater and #D = 4, no files:
     /// frames per second.
     Interactive(crate::interactive::InteractiveArgs),
+    /// The capture and peeling of one simulated frame of a preset, alone: medians of the
+    /// whole and its parts, and a hash of the outputs.
+    Capture(crate::capture_bench::CaptureArgs),
     /// Growth of the analysis with pixels and #D, and of the guided filter with r (CPU).
     Growth(crate::tables::GrowthArgs),
     /// Time the guided filter.
@@ -172,6 +176,7 @@ pub fn main(a: BenchArgs) -> Result<()> {
         Some(BenchWhat::Table2(t)) => crate::tables::table2(a.backend, &t),
         Some(BenchWhat::Growth(g)) => crate::tables::growth(&g),
         Some(BenchWhat::Interactive(i)) => crate::interactive::main(a.backend, &i),
+        Some(BenchWhat::Capture(c)) => crate::capture_bench::main(&c),
         None => crate::tables::table1(a.backend, &a.table),
     }
 }

@@ -13,6 +13,7 @@ mod allocator;
 mod analyze;
 mod backend;
 mod bench;
+mod capture_bench;
 mod enhance;
 mod filter;
 mod interactive;

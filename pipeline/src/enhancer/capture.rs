@@ -161,7 +161,7 @@ where
         }
         let t = CaptureTimings {
             capture: clock.elapsed().as_secs_f64(),
-            peel: 0.0,
+            ..CaptureTimings::default()
         };
         Ok((out, t))
     }

@@ -1,0 +1,98 @@
+//! `spindrift bench capture`: the depth capture and peeling of one simulated frame of a
+//! preset, timed alone — `spindrift_cpu::capture::capture_frame` (binning, the depth and
+//! velocity passes and the peels of all `#D` layers) repeated on the same particles. Prints
+//! the medians of the whole and of its parts, and a hash of every output bit (depth and
+//! velocity of each layer, the peel flags), so that two builds can be compared for both
+//! speed and identity; `median_ms=<number>` last, for scripts.
+
+use crate::bench::median;
+use anyhow::{bail, Result};
+use spindrift_cpu::capture::{capture_frame, CaptureScratch};
+use spindrift_cpu::flip::FlipSolver;
+use spindrift_pipeline::scene;
+use std::time::Instant;
+
+/// Options of `bench capture`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct CaptureArgs {
+    /// The preset (or scene file) whose frame is captured.
+    #[arg(long, default_value = "dam-break")]
+    pub scene: String,
+    /// Frames simulated before the capture (the frame captured is the last).
+    #[arg(long, default_value_t = 30)]
+    pub frames: u32,
+    /// Timed captures of that frame.
+    #[arg(long, default_value_t = 20)]
+    pub repeat: u32,
+    /// Scene overrides `section.key=VALUE`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+/// FNV-1a over 32-bit words.
+fn fnv(h: &mut u64, words: impl IntoIterator<Item = u32>) {
+    for w in words {
+        for b in w.to_le_bytes() {
+            *h ^= b as u64;
+            *h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+}
+
+/// Runs the bench and prints its report.
+pub fn main(a: &CaptureArgs) -> Result<()> {
+    if a.repeat == 0 {
+        bail!("--repeat must be at least 1");
+    }
+    let s = scene::load(&a.scene, &a.sets)?;
+    spindrift_pipeline::limits::check_scene(&s)?;
+    let mut solver = FlipSolver::new(s.flip, s.solids.clone(), s.emitters.clone())?;
+    solver.seed(&s.fluid)?;
+    for _ in 0..a.frames {
+        solver.advance_frame((1.0 / s.fps) as f32)?;
+    }
+    let (pos, vel) = (solver.positions(), solver.velocities());
+    let (p, layers, lambda) = (&s.capture, s.layers, s.scales.lambda);
+    let mut scratch = CaptureScratch::default();
+    let mut active = Vec::new();
+    let mut runs = Vec::with_capacity(a.repeat as usize);
+    let mut hash = None;
+    for _ in 0..a.repeat {
+        let clock = Instant::now();
+        let (out, t) = capture_frame(p, pos, vel, layers, lambda, &mut scratch, &mut active);
+        let ms = clock.elapsed().as_secs_f64() * 1e3;
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        for l in &out {
+            fnv(&mut h, l.depth.iter().map(|d| d.to_bits()));
+            fnv(&mut h, l.velocity.iter().map(|v| v.to_bits()));
+        }
+        fnv(&mut h, active.iter().map(|&f| f as u32));
+        if *hash.get_or_insert(h) != h {
+            bail!("two captures of the same frame differ");
+        }
+        runs.push((ms, t));
+    }
+    let med = |f: &dyn Fn(&(f64, spindrift_cpu::capture::CaptureTimings)) -> f64| {
+        median(runs.iter().map(f).collect())
+    };
+    println!(
+        "capture of {} frame {}: {} particles, {}×{} pixels, #D = {layers}; {} runs",
+        s.name,
+        a.frames,
+        pos.len(),
+        p.width,
+        p.height,
+        a.repeat,
+    );
+    println!(
+        "median {:.2} ms = bin {:.2} + depth {:.2} + velocity {:.2} + peel {:.2} (+ the rest)",
+        med(&|r| r.0),
+        med(&|r| r.1.bin * 1e3),
+        med(&|r| r.1.depth * 1e3),
+        med(&|r| r.1.velocity * 1e3),
+        med(&|r| r.1.peel * 1e3),
+    );
+    println!("output hash {:016x}", hash.unwrap_or(0));
+    println!("median_ms={:.2}", med(&|r| r.0));
+    Ok(())
+}
