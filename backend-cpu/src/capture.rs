@@ -106,26 +106,52 @@ fn depth_key(g: f32) -> u32 {
     }
 }
 
-/// Sorts a cell by [`depth_key`]: an insertion sort (stable), as cells hold a handful of
-/// particles.
-fn sort_cell(cell: &mut [Slot], cam: f32) {
+/// Sorts a cell by its slots' keys (`keys[i]` the [`depth_key`] of `cell[i]`), stably: an
+/// insertion sort as cells hold a handful of particles, a sort of (key, position) pairs
+/// for the deep columns.
+fn sort_cell(cell: &mut [Slot], keys: &mut [u32]) {
+    if cell.len() > 32 {
+        let mut order: Vec<u64> = keys
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (k as u64) << 32 | i as u64)
+            .collect();
+        order.sort_unstable();
+        let old = cell.to_vec();
+        for (o, k) in cell.iter_mut().zip(&order) {
+            *o = old[*k as u32 as usize];
+        }
+        return;
+    }
     for i in 1..cell.len() {
-        let x = cell[i];
-        let kx = depth_key(x.g(cam));
+        let (x, kx) = (cell[i], keys[i]);
         let mut j = i;
-        while j > 0 && depth_key(cell[j - 1].g(cam)) > kx {
+        while j > 0 && keys[j - 1] > kx {
             cell[j] = cell[j - 1];
+            keys[j] = keys[j - 1];
             j -= 1;
         }
         cell[j] = x;
+        keys[j] = kx;
     }
 }
 
+/// The binned particles of one chunk of the index range: their indices by row (a stable
+/// counting sort), `off[z]..off[z + 1]` those of row `z`.
+struct RowRuns {
+    idx: Vec<u32>,
+    off: Vec<u32>,
+}
+
+/// Chunks of the index range per thread in the binning's first pass.
+const BIN_CHUNKS_PER_THREAD: usize = 4;
+
 impl CaptureScratch {
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
-    /// depth; all of them active. The particles' cells in parallel, a stable counting sort
-    /// by row (serial, the slots written in index order), then each row in parallel: a
-    /// stable counting sort by column, the cell sorts.
+    /// depth; all of them active. Chunks of the index range in parallel, each a stable
+    /// counting sort of its particles by row; then each row in parallel: its particles
+    /// gathered from the chunks in order (so in index order), a stable counting sort by
+    /// column, the cell sorts.
     fn bin(
         &mut self,
         p: &CaptureParams,
@@ -134,47 +160,49 @@ impl CaptureScratch {
         keep: impl Fn(usize) -> bool + Sync,
     ) {
         let (w, hgt, cells) = (p.width as usize, p.height as usize, p.dims().len());
-        let cell_of = |c: [f32; 3]| {
-            let (x, z) = p.pixel_of(c[0], c[2]);
-            (z * p.width + x) as usize
-        };
-        // The cell of every particle, in parallel (u32::MAX: not binned); 4 bytes a
-        // particle until the rows are filled.
-        let mut cell: Vec<u32> = Vec::new();
-        (0..n)
+        let parts = (rayon::current_num_threads() * BIN_CHUNKS_PER_THREAD).max(1);
+        let chunk = n.div_ceil(parts).max(1);
+        let runs: Vec<RowRuns> = (0..n.div_ceil(chunk))
             .into_par_iter()
-            .map(|i| {
-                if keep(i) {
-                    cell_of(pos(i)) as u32
-                } else {
-                    u32::MAX
+            .map(|c| {
+                let (a, b) = (c * chunk, ((c + 1) * chunk).min(n));
+                // The row of each particle (u32::MAX: not binned).
+                let mut off = vec![0u32; hgt + 1];
+                let rows: Vec<u32> = (a..b)
+                    .map(|i| {
+                        if keep(i) {
+                            let c = pos(i);
+                            let z = p.pixel_of(c[0], c[2]).1;
+                            off[z as usize + 1] += 1;
+                            z
+                        } else {
+                            u32::MAX
+                        }
+                    })
+                    .collect();
+                for z in 0..hgt {
+                    off[z + 1] += off[z];
                 }
+                let mut cursor = off[..hgt].to_vec();
+                let mut idx = vec![0u32; off[hgt] as usize];
+                for (i, &z) in (a..).zip(&rows) {
+                    if z != u32::MAX {
+                        let k = &mut cursor[z as usize];
+                        idx[*k as usize] = i as u32;
+                        *k += 1;
+                    }
+                }
+                RowRuns { idx, off }
             })
-            .collect_into_vec(&mut cell);
+            .collect();
         let mut row_start = vec![0u32; hgt + 1];
-        for &c in &cell {
-            if c != u32::MAX {
-                row_start[c as usize / w + 1] += 1;
-            }
-        }
         for z in 0..hgt {
-            row_start[z + 1] += row_start[z];
+            let len: u32 = runs.iter().map(|r| r.off[z + 1] - r.off[z]).sum();
+            row_start[z + 1] = row_start[z] + len;
         }
         let kept = row_start[hgt] as usize;
         self.slots.clear();
         self.slots.resize(kept, Slot::default());
-        let mut cursor = row_start[..hgt].to_vec();
-        for (i, &c) in cell.iter().enumerate() {
-            if c != u32::MAX {
-                let k = &mut cursor[c as usize / w];
-                self.slots[*k as usize] = Slot {
-                    pos: pos(i),
-                    index: i as u32,
-                };
-                *k += 1;
-            }
-        }
-        drop(cell);
         self.start.clear();
         self.start.resize(cells + 1, 0);
         self.start[cells] = kept as u32;
@@ -189,9 +217,18 @@ impl CaptureScratch {
         }
         rows.into_par_iter().for_each(|(z, st, row)| {
             let base = row_start[z];
+            // The row's particles in index order, with their columns.
+            let mut by_index = Vec::with_capacity(row.len());
+            let mut cols = Vec::with_capacity(row.len());
             let mut count = vec![0u32; w + 1];
-            for s in row.iter() {
-                count[cell_of(s.pos) - z * w + 1] += 1;
+            for r in &runs {
+                for &i in &r.idx[r.off[z] as usize..r.off[z + 1] as usize] {
+                    let c = pos(i as usize);
+                    let x = p.pixel_of(c[0], c[2]).0;
+                    count[x as usize + 1] += 1;
+                    by_index.push(Slot { pos: c, index: i });
+                    cols.push(x);
+                }
             }
             for x in 0..w {
                 count[x + 1] += count[x];
@@ -199,17 +236,19 @@ impl CaptureScratch {
             for x in 0..w {
                 st[x] = base + count[x];
             }
-            let by_index = row.to_vec();
-            for s in by_index {
-                let k = &mut count[cell_of(s.pos) - z * w];
+            for (s, &x) in by_index.into_iter().zip(&cols) {
+                let k = &mut count[x as usize];
                 row[*k as usize] = s;
                 *k += 1;
             }
-            // `count[x]` is now the end of column x.
+            // `count[x]` is now the end of column x; the keys of the slots, then the cells
+            // sorted.
+            let mut keys: Vec<u32> = row.iter().map(|s| depth_key(s.g(cam))).collect();
             let mut a = 0usize;
             for &e in &count[..w] {
-                sort_cell(&mut row[a..e as usize], cam);
-                a = e as usize;
+                let e = e as usize;
+                sort_cell(&mut row[a..e], &mut keys[a..e]);
+                a = e;
             }
         });
         self.live.clear();

@@ -229,6 +229,18 @@ fn capture_cells_match_the_splat_on_extreme_input() {
         pos.insert(37 * k, *o);
         vel.insert(37 * k, [1.0, f32::MAX, -1e-38]);
     }
+    // Non-finite and signed-zero velocities in the water: a pixel they reach has a NaN or
+    // infinite mean, and the pixels around keep theirs (the splat's lanes without weight
+    // must not take 0·∞); −0 everywhere else keeps the sums' +0.
+    let nonfinite = [
+        [f32::INFINITY, 0.5, -0.0],
+        [f32::NAN, f32::NEG_INFINITY, 1.0],
+        [-0.0, -0.0, -0.0],
+        [f32::NEG_INFINITY, f32::INFINITY, f32::NAN],
+    ];
+    for (k, v) in nonfinite.iter().enumerate() {
+        vel[500 + 301 * k] = *v;
+    }
     for (layers, lambda) in [(4, dp), (3, f32::INFINITY), (3, -1.0), (2, f32::NAN)] {
         check(
             &format!("extreme λ {lambda}"),

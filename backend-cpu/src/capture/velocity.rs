@@ -3,9 +3,7 @@
 
 use super::{reach_cells, CaptureScratch};
 use rayon::prelude::*;
-use spindrift_core::capture::{
-    distance2, surface_point, velocity_weight, CaptureParams, FOOTPRINT_SLACK,
-};
+use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
 
 /// A particle that can carry weight at some pixel (a "head" of its cell): its particle
@@ -18,6 +16,104 @@ struct Head {
 
 /// Pixel rows per band of the velocity splat (a band writes its rows only).
 const SPLAT_BAND: usize = 4;
+
+/// Pixels of a row a head's terms are computed for at once (the lanes of one vector).
+const LANES: usize = 4;
+
+/// `RANGES[lo][hi]`: all ones in the lanes `lo..=hi`.
+const RANGES: [[[u32; LANES]; LANES]; LANES] = {
+    let mut t = [[[0u32; LANES]; LANES]; LANES];
+    let mut lo = 0;
+    while lo < LANES {
+        let mut i = lo;
+        while i < LANES {
+            let mut hi = i;
+            while hi < LANES {
+                t[lo][hi][i] = u32::MAX;
+                hi += 1;
+            }
+            i += 1;
+        }
+        lo += 1;
+    }
+    t
+};
+
+/// Four pixels of a band row: their surface points' y (NaN: no fluid) and sums
+/// (`Σ W·v` per component, `Σ W`), together so that one head's terms touch one block.
+#[derive(Clone, Copy)]
+struct Block {
+    y: [f32; LANES],
+    v: [[f32; LANES]; 3],
+    w: [f32; LANES],
+}
+
+impl Block {
+    const EMPTY: Self = Self {
+        y: [f32::NAN; LANES],
+        v: [[0.0; LANES]; 3],
+        w: [0.0; LANES],
+    };
+
+    /// Adds a head's terms into the lanes where `lanes` is all ones: surface points
+    /// `(px[i], y[i], ·)`, the row's `dz²` given. Lane by lane the same operations as
+    /// `velocity_weight(distance2(..))` and the sums' `+=`; a lane without weight keeps
+    /// its sums (selected, not added to), so the vector form has the scalar one's bits.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn splat(
+        &mut self,
+        lanes: &[u32; LANES],
+        px: &[f32; LANES],
+        pos: [f32; 3],
+        dz2: f32,
+        v: [f32; 3],
+        hh: f32,
+    ) {
+        // Per lane: the weight, and all ones where it is added (a mask, so that the
+        // selection is bitwise and the lanes stay in vector registers).
+        let mut wt = [0.0f32; LANES];
+        let mut hit = [0u32; LANES];
+        for i in 0..LANES {
+            let dx = pos[0] - px[i];
+            let dy = pos[1] - self.y[i];
+            let d2 = (dx * dx + dy * dy) + dz2;
+            let q = 1.0 - d2 / hh;
+            let t = q * q * q;
+            // As `d2 < h²`, then `velocity_weight > 0` (NaN, i.e. no fluid, fails both).
+            let on = (d2 < hh) & (t > 0.0);
+            hit[i] = lanes[i] & (on as u32).wrapping_neg();
+            wt[i] = t;
+        }
+        if v.iter().all(|c| c.is_finite()) {
+            // The weight itself masked (0 where not added): `a + 0·v` is `a`, as `0·v` is
+            // ±0 for a finite `v` and a sum that starts at +0 is never −0 (x + y = −0 only
+            // when both are −0).
+            let wm: [f32; LANES] =
+                core::array::from_fn(|i| f32::from_bits(wt[i].to_bits() & hit[i]));
+            for (c, a) in self.v.iter_mut().enumerate() {
+                for i in 0..LANES {
+                    a[i] += wm[i] * v[c];
+                }
+            }
+            for i in 0..LANES {
+                self.w[i] += wm[i];
+            }
+        } else {
+            // 0·∞ is NaN: the lanes without weight keep their sums by selection.
+            let select =
+                |m: u32, s: f32, a: f32| f32::from_bits((s.to_bits() & m) | (a.to_bits() & !m));
+            for (c, a) in self.v.iter_mut().enumerate() {
+                for i in 0..LANES {
+                    a[i] = select(hit[i], a[i] + wt[i] * v[c], a[i]);
+                }
+            }
+            for i in 0..LANES {
+                self.w[i] = select(hit[i], self.w[i] + wt[i], self.w[i]);
+            }
+        }
+    }
+}
 
 /// Velocity pass: the kernel-weighted mean velocity at each fluid pixel's surface point
 /// (3 floats per pixel, 0 where no fluid).
@@ -118,27 +214,33 @@ pub(super) fn capture_velocity(
         })
         .collect();
     drop(dmax);
+    // Rows of blocks of LANES pixels, one more than the image's (no fluid there).
+    let bw = w / LANES + 1;
+    let spx: Vec<[f32; LANES]> = (0..bw)
+        .map(|b| core::array::from_fn(|i| p.pixel_centre((b * LANES + i) as u32, 0).0))
+        .collect();
     velocity
         .par_chunks_mut(3 * w * SPLAT_BAND)
         .enumerate()
         .for_each(|(band, out)| {
             let z_lo = band * SPLAT_BAND;
             let z_hi = (z_lo + SPLAT_BAND).min(hgt);
-            // The band's surface points (y = NaN: no fluid) and sums.
-            let mut sp = vec![[0.0f32; 3]; (z_hi - z_lo) * w];
+            let rows = z_hi - z_lo;
+            // The band's blocks with their surface points' y; z per row, x per column
+            // (`spx`).
+            let mut blocks = vec![Block::EMPTY; rows * bw];
+            let mut spz = vec![0.0f32; rows];
             for z in z_lo..z_hi {
+                spz[z - z_lo] = p.pixel_centre(0, z as u32).1;
                 for x in 0..w {
                     let d = depth[z * w + x];
-                    let (px, pz) = p.pixel_centre(x as u32, z as u32);
-                    sp[(z - z_lo) * w + x] = if is_fluid(d) {
-                        surface_point(cam, px, pz, d)
-                    } else {
-                        [px, f32::NAN, pz]
-                    };
+                    if is_fluid(d) {
+                        let (px, pz) = p.pixel_centre(x as u32, z as u32);
+                        let b = &mut blocks[(z - z_lo) * bw + x / LANES];
+                        b.y[x % LANES] = surface_point(cam, px, pz, d)[1];
+                    }
                 }
             }
-            let mut ws = vec![0.0f32; (z_hi - z_lo) * w];
-            out.fill(0.0);
             // Rows of heads top to bottom; in a row, particle order.
             for (cz, row) in heads
                 .iter()
@@ -158,45 +260,35 @@ pub(super) fn capture_velocity(
                             continue;
                         }
                         // The squared distance is (dx² + dy²) + dz², rounded at each step:
-                        // at least dx² + dz² rounded (rounding is monotone), so a pixel
-                        // with dx² + dz² ≥ h² has no weight, exactly. dz is the row's.
-                        let base = (z - z_lo) * w;
-                        let dz = pos[2] - sp[base][2];
+                        // at least dz² rounded (rounding is monotone), so a row with
+                        // dz² ≥ h² has no weight, exactly.
+                        let dz = pos[2] - spz[z - z_lo];
                         let dz2 = dz * dz;
-                        // (NaN is not near.)
-                        let near = dz2 < hh;
-                        if !near {
+                        if !(dz2 < hh) {
                             continue;
                         }
                         let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
-                        for x in x0..=x1 {
-                            let l = base + x;
-                            let dx = pos[0] - sp[l][0];
-                            let near = dx * dx + dz2 < hh;
-                            if !near {
-                                continue;
-                            }
-                            // NaN (no fluid) fails the test.
-                            let d2 = distance2(pos, sp[l]);
-                            if d2 < hh {
-                                let wt = velocity_weight(d2, h);
-                                if wt > 0.0 {
-                                    let a = &mut out[3 * l..3 * l + 3];
-                                    a[0] += wt * v[0];
-                                    a[1] += wt * v[1];
-                                    a[2] += wt * v[2];
-                                    ws[l] += wt;
-                                }
-                            }
+                        let (b0, b1) = (x0 / LANES, x1 / LANES);
+                        let line = &mut blocks[(z - z_lo) * bw..][b0..=b1];
+                        for ((b, blk), px) in (b0..).zip(line).zip(&spx[b0..=b1]) {
+                            let lo = x0.saturating_sub(b * LANES);
+                            let hi = (x1 - b * LANES).min(LANES - 1);
+                            blk.splat(&RANGES[lo][hi], px, pos, dz2, v, hh);
                         }
                     }
                 }
             }
-            for (l, &s) in ws.iter().enumerate() {
-                if s > 0.0 {
-                    let inv = 1.0 / s;
-                    for c in 0..3 {
-                        out[3 * l + c] *= inv;
+            for z in 0..rows {
+                for x in 0..w {
+                    let (b, i) = (&blocks[z * bw + x / LANES], x % LANES);
+                    let o = z * w + x;
+                    let (s, a) = (b.w[i], &mut out[3 * o..3 * o + 3]);
+                    let v = [b.v[0][i], b.v[1][i], b.v[2][i]];
+                    if s > 0.0 {
+                        let inv = 1.0 / s;
+                        a.copy_from_slice(&v.map(|c| c * inv));
+                    } else {
+                        a.copy_from_slice(&v);
                     }
                 }
             }
