@@ -264,7 +264,9 @@ pub(super) fn capture_velocity(
                         // dz² ≥ h² has no weight, exactly.
                         let dz = pos[2] - spz[z - z_lo];
                         let dz2 = dz * dz;
-                        if !(dz2 < hh) {
+                        // (NaN is not near.)
+                        let near = dz2 < hh;
+                        if !near {
                             continue;
                         }
                         let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
