@@ -1,5 +1,6 @@
 //! The velocity pass of the CPU capture (see the parent module's docs, "Velocity"): the
-//! cells' heads, each row of them in particle order, splatted by bands of pixel rows.
+//! cells' heads, each row of them in particle order, splatted by bands of pixel rows, a
+//! head's terms into blocks of four pixels at once (vector lanes, the scalar bits).
 
 use super::{reach_cells, CaptureScratch};
 use rayon::prelude::*;
