@@ -162,6 +162,42 @@ fn interactive_reports_the_small_dam_break_and_its_fps() {
 }
 
 #[test]
+fn capture_bench_times_one_frame_and_hashes_its_outputs() {
+    let run = |layers: &str| {
+        let set = format!("analysis.layers={layers}");
+        let out = ok(&[
+            "bench", "capture", "--frames", "3", "--repeat", "2", "--set", SMALL, "--set", &set,
+        ]);
+        assert!(out.contains(&format!("#D = {layers}")), "{out}");
+        let hash = out
+            .lines()
+            .find_map(|l| l.strip_prefix("output hash "))
+            .unwrap_or_else(|| panic!("{out}"))
+            .to_string();
+        let last = out.trim().lines().last().unwrap().to_string();
+        let ms: f64 = last
+            .strip_prefix("median_ms=")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("last line {last}"));
+        assert!(ms.is_finite() && ms > 0.0, "{last}");
+        hash
+    };
+    // The same frame gives the same bits in another process; another #D other layers.
+    let four = run("4");
+    assert_eq!(four, run("4"));
+    assert_ne!(four, run("1"));
+    fails(&["bench", "capture", "--repeat", "0"]);
+    fails(&[
+        "bench",
+        "capture",
+        "--scene",
+        "no-such-preset",
+        "--frames",
+        "1",
+    ]);
+}
+
+#[test]
 fn growth_prints_three_tables_and_writes_csv() {
     let t = tempfile::tempdir().unwrap();
     let csv = t.path().join("g.csv");
