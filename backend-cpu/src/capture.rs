@@ -28,7 +28,9 @@
 //! one binning (what the pipeline calls); [`capture_frame`] is its host twin over slices;
 //! [`peel`] is the peel test over a flat list of particles.
 //!
-//! The velocity pass (the heads and their splat) is in `capture/velocity.rs`.
+//! The velocity pass (the heads and their splat) is in `capture/velocity.rs`. This file is
+//! just over 600 lines: the binning, the depth and peel passes, the frame driver and the
+//! `Capture` impl share the cells' private layout; the binning is the next to move out.
 
 mod velocity;
 
