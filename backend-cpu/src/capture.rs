@@ -28,10 +28,10 @@
 //! one binning (what the pipeline calls); [`capture_frame`] is its host twin over slices;
 //! [`peel`] is the peel test over a flat list of particles.
 //!
-//! The velocity pass (the heads and their splat) is in `capture/velocity.rs`. This file is
-//! just over 600 lines: the binning, the depth and peel passes, the frame driver and the
-//! `Capture` impl share the cells' private layout; the binning is the next to move out.
+//! The cells and their binning are in `capture/cells.rs`, the velocity pass (the heads and
+//! their splat) in `capture/velocity.rs`.
 
+mod cells;
 mod velocity;
 
 use crate::{CpuBackend, CpuError};
@@ -42,6 +42,9 @@ use spindrift_core::capture::{
 };
 use spindrift_core::EMPTY;
 use velocity::capture_velocity;
+
+pub use cells::CaptureScratch;
+use cells::Slot;
 
 /// One captured layer on the host: world-unit depth (`f32::INFINITY` where no fluid) and
 /// 3 floats of velocity per pixel (0 where no fluid) — what
@@ -64,220 +67,6 @@ impl LayerCapture {
     /// Number of fluid pixels.
     pub fn fluid_pixels(&self) -> usize {
         self.depth.iter().filter(|d| d.is_finite()).count()
-    }
-}
-
-/// A particle in its cell: centre and index (16 bytes; its depth `g = camera_y − y` is
-/// recomputed where needed, the same rounding every time).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct Slot {
-    pos: [f32; 3],
-    index: u32,
-}
-
-impl Slot {
-    /// The depth of the centre below the camera, `camera_y − y`.
-    #[inline]
-    fn g(&self, cam: f32) -> f32 {
-        cam - self.pos[1]
-    }
-}
-
-/// Scratch of the capture: the particles binned into cells (reused across the layers of a
-/// frame).
-#[derive(Clone, Debug, Default)]
-pub struct CaptureScratch {
-    slots: Vec<Slot>,
-    /// `start[c]..start[c + 1]`: the slots of cell `c`.
-    start: Vec<u32>,
-    /// `live[c]..start[c + 1]`: the active slots of cell `c`.
-    live: Vec<u32>,
-}
-
-/// Cell order: top first; NaN last (it never hits, never carries weight and is peeled only
-/// where a pixel has no fluid, which peels the whole cell).
-#[inline]
-fn depth_key(g: f32) -> u32 {
-    let b = g.to_bits();
-    if g.is_nan() {
-        u32::MAX
-    } else if b >> 31 == 1 {
-        !b
-    } else {
-        b | 0x8000_0000
-    }
-}
-
-/// Sorts a cell by its slots' keys (`keys[i]` the [`depth_key`] of `cell[i]`), stably: an
-/// insertion sort as cells hold a handful of particles, a sort of (key, position) pairs
-/// for the deep columns.
-fn sort_cell(cell: &mut [Slot], keys: &mut [u32]) {
-    if cell.len() > 32 {
-        let mut order: Vec<u64> = keys
-            .iter()
-            .enumerate()
-            .map(|(i, &k)| (k as u64) << 32 | i as u64)
-            .collect();
-        order.sort_unstable();
-        let old = cell.to_vec();
-        for (o, k) in cell.iter_mut().zip(&order) {
-            *o = old[*k as u32 as usize];
-        }
-        return;
-    }
-    for i in 1..cell.len() {
-        let (x, kx) = (cell[i], keys[i]);
-        let mut j = i;
-        while j > 0 && keys[j - 1] > kx {
-            cell[j] = cell[j - 1];
-            keys[j] = keys[j - 1];
-            j -= 1;
-        }
-        cell[j] = x;
-        keys[j] = kx;
-    }
-}
-
-/// The binned particles of one chunk of the index range: their indices by row (a stable
-/// counting sort), `off[z]..off[z + 1]` those of row `z`.
-struct RowRuns {
-    idx: Vec<u32>,
-    off: Vec<u32>,
-}
-
-/// Chunks of the index range per thread in the binning's first pass.
-const BIN_CHUNKS_PER_THREAD: usize = 4;
-
-impl CaptureScratch {
-    /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
-    /// depth; all of them active. Chunks of the index range in parallel, each a stable
-    /// counting sort of its particles by row; then each row in parallel: its particles
-    /// gathered from the chunks in order (so in index order), a stable counting sort by
-    /// column, the cell sorts.
-    fn bin(
-        &mut self,
-        p: &CaptureParams,
-        n: usize,
-        pos: impl Fn(usize) -> [f32; 3] + Sync,
-        keep: impl Fn(usize) -> bool + Sync,
-    ) {
-        let (w, hgt, cells) = (p.width as usize, p.height as usize, p.dims().len());
-        let parts = (rayon::current_num_threads() * BIN_CHUNKS_PER_THREAD).max(1);
-        let chunk = n.div_ceil(parts).max(1);
-        let runs: Vec<RowRuns> = (0..n.div_ceil(chunk))
-            .into_par_iter()
-            .map(|c| {
-                let (a, b) = (c * chunk, ((c + 1) * chunk).min(n));
-                // The row of each particle (u32::MAX: not binned).
-                let mut off = vec![0u32; hgt + 1];
-                let rows: Vec<u32> = (a..b)
-                    .map(|i| {
-                        if keep(i) {
-                            let c = pos(i);
-                            let z = p.pixel_of(c[0], c[2]).1;
-                            off[z as usize + 1] += 1;
-                            z
-                        } else {
-                            u32::MAX
-                        }
-                    })
-                    .collect();
-                for z in 0..hgt {
-                    off[z + 1] += off[z];
-                }
-                let mut cursor = off[..hgt].to_vec();
-                let mut idx = vec![0u32; off[hgt] as usize];
-                for (i, &z) in (a..).zip(&rows) {
-                    if z != u32::MAX {
-                        let k = &mut cursor[z as usize];
-                        idx[*k as usize] = i as u32;
-                        *k += 1;
-                    }
-                }
-                RowRuns { idx, off }
-            })
-            .collect();
-        let mut row_start = vec![0u32; hgt + 1];
-        for z in 0..hgt {
-            let len: u32 = runs.iter().map(|r| r.off[z + 1] - r.off[z]).sum();
-            row_start[z + 1] = row_start[z] + len;
-        }
-        let kept = row_start[hgt] as usize;
-        self.slots.clear();
-        self.slots.resize(kept, Slot::default());
-        self.start.clear();
-        self.start.resize(cells + 1, 0);
-        self.start[cells] = kept as u32;
-        let cam = p.camera_y;
-        let mut rows = Vec::with_capacity(hgt);
-        let mut rest = &mut self.slots[..];
-        for (z, st) in self.start[..cells].chunks_mut(w).enumerate() {
-            let (a, b) = (row_start[z] as usize, row_start[z + 1] as usize);
-            let (row, tail) = rest.split_at_mut(b - a);
-            rows.push((z, st, row));
-            rest = tail;
-        }
-        rows.into_par_iter().for_each(|(z, st, row)| {
-            let base = row_start[z];
-            // The row's particles in index order, with their columns.
-            let mut by_index = Vec::with_capacity(row.len());
-            let mut cols = Vec::with_capacity(row.len());
-            let mut count = vec![0u32; w + 1];
-            for r in &runs {
-                for &i in &r.idx[r.off[z] as usize..r.off[z + 1] as usize] {
-                    let c = pos(i as usize);
-                    let x = p.pixel_of(c[0], c[2]).0;
-                    count[x as usize + 1] += 1;
-                    by_index.push(Slot { pos: c, index: i });
-                    cols.push(x);
-                }
-            }
-            for x in 0..w {
-                count[x + 1] += count[x];
-            }
-            for x in 0..w {
-                st[x] = base + count[x];
-            }
-            for (s, &x) in by_index.into_iter().zip(&cols) {
-                let k = &mut count[x as usize];
-                row[*k as usize] = s;
-                *k += 1;
-            }
-            // `count[x]` is now the end of column x; the keys of the slots, then the cells
-            // sorted.
-            let mut keys: Vec<u32> = row.iter().map(|s| depth_key(s.g(cam))).collect();
-            let mut a = 0usize;
-            for &e in &count[..w] {
-                let e = e as usize;
-                sort_cell(&mut row[a..e], &mut keys[a..e]);
-                a = e;
-            }
-        });
-        self.live.clear();
-        self.live.extend_from_slice(&self.start[..cells]);
-    }
-
-    /// Active particles.
-    fn active_count(&self) -> usize {
-        let cells = self.live.len();
-        (0..cells)
-            .map(|c| (self.start[c + 1] - self.live[c]) as usize)
-            .sum()
-    }
-
-    /// Calls `f` with the index of every binned particle that has been peeled.
-    fn for_each_peeled(&self, mut f: impl FnMut(usize)) {
-        for c in 0..self.live.len() {
-            for s in &self.slots[self.start[c] as usize..self.live[c] as usize] {
-                f(s.index as usize);
-            }
-        }
-    }
-
-    /// The active slots of cell `c`.
-    #[inline]
-    fn active(&self, c: usize) -> &[Slot] {
-        &self.slots[self.live[c] as usize..self.start[c + 1] as usize]
     }
 }
 
