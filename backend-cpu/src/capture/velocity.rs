@@ -6,6 +6,7 @@ use super::{reach_cells, CaptureScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
+use wide::{f32x4 as fvec, i32x4 as ivec, CmpGt, CmpLt};
 
 /// A particle that can carry weight at some pixel (a "head" of its cell): its particle
 /// index and its slot in the cells (8 bytes; the splat reads the rest once per head).
@@ -18,100 +19,54 @@ struct Head {
 /// Pixel rows per band of the velocity splat (a band writes its rows only).
 const SPLAT_BAND: usize = 4;
 
-/// Pixels of a row a head's terms are computed for at once (the lanes of one vector).
+/// Pixels of a row a head's terms are computed for at once: the lanes of one vector
+/// (`wide::f32x4`, SSE2 on every x86-64, as the neighbour loops of [`crate::bin`]).
 const LANES: usize = 4;
-
-/// `RANGES[lo][hi]`: all ones in the lanes `lo..=hi`.
-const RANGES: [[[u32; LANES]; LANES]; LANES] = {
-    let mut t = [[[0u32; LANES]; LANES]; LANES];
-    let mut lo = 0;
-    while lo < LANES {
-        let mut i = lo;
-        while i < LANES {
-            let mut hi = i;
-            while hi < LANES {
-                t[lo][hi][i] = u32::MAX;
-                hi += 1;
-            }
-            i += 1;
-        }
-        lo += 1;
-    }
-    t
-};
 
 /// Four pixels of a band row: their surface points' y (NaN: no fluid) and sums
 /// (`Σ W·v` per component, `Σ W`), together so that one head's terms touch one block.
 #[derive(Clone, Copy)]
 struct Block {
-    y: [f32; LANES],
-    v: [[f32; LANES]; 3],
-    w: [f32; LANES],
+    y: fvec,
+    v: [fvec; 3],
+    w: fvec,
 }
 
 impl Block {
     const EMPTY: Self = Self {
-        y: [f32::NAN; LANES],
-        v: [[0.0; LANES]; 3],
-        w: [0.0; LANES],
+        y: fvec::new([f32::NAN; LANES]),
+        v: [fvec::ZERO; 3],
+        w: fvec::ZERO,
     };
 
     /// Adds a head's terms into the lanes where `lanes` is all ones: surface points
-    /// `(px[i], y[i], ·)`, the row's `dz²` given. Lane by lane the same operations as
-    /// `velocity_weight(distance2(..))` and the sums' `+=`; a lane without weight keeps
-    /// its sums (selected, not added to), so the vector form has the scalar one's bits.
+    /// `(px, y, ·)`, the row's `dz²` given. Lane by lane the same operations as
+    /// `velocity_weight(distance2(..))` and the sums' `+=` (no fused multiply-add), so
+    /// the vector form has the scalar one's bits.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn splat(
-        &mut self,
-        lanes: &[u32; LANES],
-        px: &[f32; LANES],
-        pos: [f32; 3],
-        dz2: f32,
-        v: [f32; 3],
-        hh: f32,
-    ) {
-        // Per lane: the weight, and all ones where it is added (a mask, so that the
-        // selection is bitwise and the lanes stay in vector registers).
-        let mut wt = [0.0f32; LANES];
-        let mut hit = [0u32; LANES];
-        for i in 0..LANES {
-            let dx = pos[0] - px[i];
-            let dy = pos[1] - self.y[i];
-            let d2 = (dx * dx + dy * dy) + dz2;
-            let q = 1.0 - d2 / hh;
-            let t = q * q * q;
-            // As `d2 < h²`, then `velocity_weight > 0` (NaN, i.e. no fluid, fails both).
-            let on = (d2 < hh) & (t > 0.0);
-            hit[i] = lanes[i] & (on as u32).wrapping_neg();
-            wt[i] = t;
-        }
+    fn splat(&mut self, lanes: fvec, px: fvec, pos: [f32; 3], dz2: f32, v: [f32; 3], hh: f32) {
+        let dx = fvec::splat(pos[0]) - px;
+        let dy = fvec::splat(pos[1]) - self.y;
+        let d2 = (dx * dx + dy * dy) + fvec::splat(dz2);
+        let q = fvec::ONE - d2 / fvec::splat(hh);
+        let t = q * q * q;
+        // As `d2 < h²`, then `velocity_weight > 0` (NaN, i.e. no fluid, fails both).
+        let hit = lanes & d2.cmp_lt(fvec::splat(hh)) & t.cmp_gt(fvec::ZERO);
         if v.iter().all(|c| c.is_finite()) {
             // The weight itself masked (0 where not added): `a + 0·v` is `a`, as `0·v` is
             // ±0 for a finite `v` and a sum that starts at +0 is never −0 (x + y = −0 only
             // when both are −0).
-            let wm: [f32; LANES] =
-                core::array::from_fn(|i| f32::from_bits(wt[i].to_bits() & hit[i]));
-            for (c, a) in self.v.iter_mut().enumerate() {
-                for i in 0..LANES {
-                    a[i] += wm[i] * v[c];
-                }
+            let wm = t & hit;
+            for (a, c) in self.v.iter_mut().zip(v) {
+                *a += wm * fvec::splat(c);
             }
-            for i in 0..LANES {
-                self.w[i] += wm[i];
-            }
+            self.w += wm;
         } else {
             // 0·∞ is NaN: the lanes without weight keep their sums by selection.
-            let select =
-                |m: u32, s: f32, a: f32| f32::from_bits((s.to_bits() & m) | (a.to_bits() & !m));
-            for (c, a) in self.v.iter_mut().enumerate() {
-                for i in 0..LANES {
-                    a[i] = select(hit[i], a[i] + wt[i] * v[c], a[i]);
-                }
+            for (a, c) in self.v.iter_mut().zip(v) {
+                *a = hit.blend(*a + t * fvec::splat(c), *a);
             }
-            for i in 0..LANES {
-                self.w[i] = select(hit[i], self.w[i] + wt[i], self.w[i]);
-            }
+            self.w = hit.blend(self.w + t, self.w);
         }
     }
 }
@@ -217,9 +172,15 @@ pub(super) fn capture_velocity(
     drop(dmax);
     // Rows of blocks of LANES pixels, one more than the image's (no fluid there).
     let bw = w / LANES + 1;
-    let spx: Vec<[f32; LANES]> = (0..bw)
-        .map(|b| core::array::from_fn(|i| p.pixel_centre((b * LANES + i) as u32, 0).0))
+    let spx: Vec<fvec> = (0..bw)
+        .map(|b| {
+            fvec::new(core::array::from_fn(|i| {
+                p.pixel_centre((b * LANES + i) as u32, 0).0
+            }))
+        })
         .collect();
+    // The column of each lane of block 0.
+    let lane_x = ivec::new([0, 1, 2, 3]);
     velocity
         .par_chunks_mut(3 * w * SPLAT_BAND)
         .enumerate()
@@ -238,7 +199,7 @@ pub(super) fn capture_velocity(
                     if is_fluid(d) {
                         let (px, pz) = p.pixel_centre(x as u32, z as u32);
                         let b = &mut blocks[(z - z_lo) * bw + x / LANES];
-                        b.y[x % LANES] = surface_point(cam, px, pz, d)[1];
+                        b.y.as_array_mut()[x % LANES] = surface_point(cam, px, pz, d)[1];
                     }
                 }
             }
@@ -273,10 +234,12 @@ pub(super) fn capture_velocity(
                         let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
                         let (b0, b1) = (x0 / LANES, x1 / LANES);
                         let line = &mut blocks[(z - z_lo) * bw..][b0..=b1];
-                        for ((b, blk), px) in (b0..).zip(line).zip(&spx[b0..=b1]) {
-                            let lo = x0.saturating_sub(b * LANES);
-                            let hi = (x1 - b * LANES).min(LANES - 1);
-                            blk.splat(&RANGES[lo][hi], px, pos, dz2, v, hh);
+                        // The lanes of columns x0..=x1.
+                        let (lo, hi) = (ivec::splat(x0 as i32 - 1), ivec::splat(x1 as i32 + 1));
+                        for ((b, blk), &px) in (b0..).zip(line).zip(&spx[b0..=b1]) {
+                            let x = lane_x + ivec::splat((b * LANES) as i32);
+                            let lanes: fvec = bytemuck::cast(x.cmp_gt(lo) & x.cmp_lt(hi));
+                            blk.splat(lanes, px, pos, dz2, v, hh);
                         }
                     }
                 }
@@ -285,8 +248,8 @@ pub(super) fn capture_velocity(
                 for x in 0..w {
                     let (b, i) = (&blocks[z * bw + x / LANES], x % LANES);
                     let o = z * w + x;
-                    let (s, a) = (b.w[i], &mut out[3 * o..3 * o + 3]);
-                    let v = [b.v[0][i], b.v[1][i], b.v[2][i]];
+                    let (s, a) = (b.w.as_array_ref()[i], &mut out[3 * o..3 * o + 3]);
+                    let v = b.v.map(|c| c.as_array_ref()[i]);
                     if s > 0.0 {
                         let inv = 1.0 / s;
                         a.copy_from_slice(&v.map(|c| c * inv));
