@@ -3,7 +3,10 @@
 //! velocity passes and the peels of all `#D` layers) repeated on the same particles. Prints
 //! the medians of the whole and of its parts, and a hash of every output bit (depth and
 //! velocity of each layer, the peel flags), so that two builds can be compared for both
-//! speed and identity; `median_ms=<number>` last, for scripts.
+//! speed and identity; `median_ms=<number>` last, for scripts. `--particles FILE` captures
+//! a frame read from a `.ply` or `.npy` file instead (another simulator's, or `run`'s
+//! `fluid_NNNN.ply`, which gives the bits of the simulated frame), with the scene's
+//! capture settings.
 
 use crate::bench::median;
 use anyhow::{bail, Result};
@@ -24,6 +27,10 @@ pub struct CaptureArgs {
     /// Timed captures of that frame.
     #[arg(long, default_value_t = 20)]
     pub repeat: u32,
+    /// Capture this particle frame (`.ply` or `.npy`, y up; without velocities they are
+    /// zero) instead of simulating `--frames`.
+    #[arg(long, value_name = "FILE")]
+    pub particles: Option<std::path::PathBuf>,
     /// Scene overrides `section.key=VALUE`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
@@ -46,12 +53,29 @@ pub fn main(a: &CaptureArgs) -> Result<()> {
     }
     let s = scene::load(&a.scene, &a.sets)?;
     spindrift_pipeline::limits::check_scene(&s)?;
-    let mut solver = FlipSolver::new(s.flip, s.solids.clone(), s.emitters.clone())?;
-    solver.seed(&s.fluid)?;
-    for _ in 0..a.frames {
-        solver.advance_frame((1.0 / s.fps) as f32)?;
-    }
-    let (pos, vel) = (solver.positions(), solver.velocities());
+    let (pos, vel, what) = match &a.particles {
+        Some(path) => {
+            let f = spindrift_pipeline::ply::read_particles(path)?;
+            let vel = f
+                .velocities
+                .unwrap_or_else(|| vec![[0.0; 3]; f.positions.len()]);
+            (f.positions, vel, path.display().to_string())
+        }
+        None => {
+            let mut solver = FlipSolver::new(s.flip, s.solids.clone(), s.emitters.clone())?;
+            solver.seed(&s.fluid)?;
+            for _ in 0..a.frames {
+                solver.advance_frame((1.0 / s.fps) as f32)?;
+            }
+            let what = format!("{} frame {}", s.name, a.frames);
+            (
+                solver.positions().to_vec(),
+                solver.velocities().to_vec(),
+                what,
+            )
+        }
+    };
+    let (pos, vel) = (&pos[..], &vel[..]);
     let (p, layers, lambda) = (&s.capture, s.layers, s.scales.lambda);
     let mut scratch = CaptureScratch::default();
     let mut active = Vec::new();
@@ -76,9 +100,7 @@ pub fn main(a: &CaptureArgs) -> Result<()> {
         median(runs.iter().map(f).collect())
     };
     println!(
-        "capture of {} frame {}: {} particles, {}×{} pixels, #D = {layers}; {} runs",
-        s.name,
-        a.frames,
+        "capture of {what}: {} particles, {}×{} pixels, #D = {layers}; {} runs",
         pos.len(),
         p.width,
         p.height,

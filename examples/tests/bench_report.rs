@@ -187,6 +187,42 @@ fn capture_bench_times_one_frame_and_hashes_its_outputs() {
     assert_eq!(four, run("4"));
     assert_ne!(four, run("1"));
     fails(&["bench", "capture", "--repeat", "0"]);
+    // `run`'s fluid PLY of that frame (numbered from 0) has its bits.
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("run");
+    ok(&[
+        "run",
+        "dam-break",
+        "--frames",
+        "3",
+        "--output",
+        dir.to_str().unwrap(),
+        "--set",
+        SMALL,
+        "--set",
+        "diffuse.enabled=false",
+        "--set",
+        "output.heatmap_every=0",
+    ]);
+    let ply = dir.join("fluid_0002.ply");
+    let out = ok(&[
+        "bench",
+        "capture",
+        "--particles",
+        ply.to_str().unwrap(),
+        "--repeat",
+        "1",
+        "--set",
+        SMALL,
+    ]);
+    assert!(out.contains(&format!("output hash {four}")), "{out}");
+    let bad = t.path().join("bad.ply");
+    std::fs::write(
+        &bad,
+        "ply\nformat ascii 1.0\nelement vertex 2\nend_header\n",
+    )
+    .unwrap();
+    fails(&["bench", "capture", "--particles", bad.to_str().unwrap()]);
     fails(&[
         "bench",
         "capture",
