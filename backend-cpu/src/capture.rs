@@ -41,6 +41,7 @@ use spindrift_core::capture::{
     CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::EMPTY;
+use std::sync::atomic::Ordering::Relaxed;
 use velocity::capture_velocity;
 
 pub use cells::CaptureScratch;
@@ -122,7 +123,7 @@ fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &m
 fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambda: f32) -> usize {
     let w = p.width as usize;
     let cam = p.camera_y;
-    let (start, live) = (&bins.start, &mut bins.live);
+    let (start, live, alive) = (&bins.start, &mut bins.live, &bins.alive);
     let mut parts = Vec::new();
     let mut slots = &mut bins.slots[..];
     let mut lives = &mut live[..];
@@ -151,6 +152,7 @@ fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambd
                 for k in a..e {
                     let s = row[k];
                     if peel_test(particle_depth(cam, s.pos[1], p.radius), d, lambda) {
+                        alive[s.index as usize].store(false, Relaxed);
                         row[front] = s;
                         front += 1;
                     } else {
@@ -246,6 +248,7 @@ pub fn capture_frame(
     capture_layers(
         p,
         scratch,
+        |i| pos[i],
         |i| vel[i],
         f32::INFINITY,
         lambda,
@@ -272,6 +275,7 @@ pub fn capture_frame(
 fn capture_layers<'a>(
     p: &CaptureParams,
     bins: &mut CaptureScratch,
+    pos: impl Fn(usize) -> [f32; 3] + Sync,
     vel: impl Fn(usize) -> [f32; 3] + Sync,
     empty: f32,
     lambda: f32,
@@ -284,7 +288,7 @@ fn capture_layers<'a>(
         let clock = std::time::Instant::now();
         capture_depth(p, bins, empty, depth);
         let d = clock.elapsed().as_secs_f64();
-        capture_velocity(p, bins, &vel, depth, velocity);
+        capture_velocity(p, bins, &pos, &vel, depth, velocity);
         let v = clock.elapsed().as_secs_f64() - d;
         t.depth += d;
         t.velocity += v;
@@ -328,7 +332,7 @@ impl Capture for CpuBackend {
         let mut bins = CaptureScratch::default();
         bins.bin(params, n, pos, |i| active[i] > 0.5);
         capture_depth(params, &bins, EMPTY, depth);
-        capture_velocity(params, &bins, vel, depth, velocity);
+        capture_velocity(params, &bins, pos, vel, depth, velocity);
         Ok(())
     }
 
@@ -401,7 +405,9 @@ impl Capture for CpuBackend {
             .zip(velocity.iter_mut())
             .map(|(d, v)| (&mut d[..], &mut v[..]));
         let mut t = CaptureTimings::default();
-        capture_layers(params, &mut bins, vel, EMPTY, lambda, views, peeled, &mut t);
+        capture_layers(
+            params, &mut bins, pos, vel, EMPTY, lambda, views, peeled, &mut t,
+        );
         bins.for_each_peeled(|i| active[i] = 0.0);
         Ok(())
     }

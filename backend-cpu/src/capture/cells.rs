@@ -7,6 +7,7 @@ use crate::bin::{counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
 use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, AtomicU32};
 
 /// A particle in its cell: centre and index (16 bytes; its depth `g = camera_y − y` is
 /// recomputed where needed, the same rounding every time).
@@ -26,13 +27,40 @@ impl Slot {
 
 /// Scratch of the capture: the particles binned into cells (reused across the layers of a
 /// frame).
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct CaptureScratch {
     pub(super) slots: Vec<Slot>,
     /// `start[c]..start[c + 1]`: the slots of cell `c`.
     pub(super) start: Vec<u32>,
     /// `live[c]..start[c + 1]`: the active slots of cell `c`.
     pub(super) live: Vec<u32>,
+    /// The binned particles row by row, in index order within a row:
+    /// `rows[z]..rows[z + 1]` of `row_list` (what the velocity pass walks for its heads).
+    rows: Vec<u32>,
+    row_list: Vec<AtomicU32>,
+    /// The cell of each particle (the number of cells where not binned).
+    pub(super) cell: Vec<u32>,
+    /// Whether each particle is binned and not peeled.
+    pub(super) alive: Vec<AtomicBool>,
+}
+
+impl Clone for CaptureScratch {
+    fn clone(&self) -> Self {
+        let load = |v: &Vec<AtomicU32>| v.iter().map(|a| AtomicU32::new(a.load(Relaxed))).collect();
+        Self {
+            slots: self.slots.clone(),
+            start: self.start.clone(),
+            live: self.live.clone(),
+            rows: self.rows.clone(),
+            row_list: load(&self.row_list),
+            cell: self.cell.clone(),
+            alive: self
+                .alive
+                .iter()
+                .map(|a| AtomicBool::new(a.load(Relaxed)))
+                .collect(),
+        }
+    }
 }
 
 /// Cell order: top first; NaN last (it never hits, never carries weight and is peeled only
@@ -81,9 +109,10 @@ fn sort_cell(cell: &mut [Slot], keys: &mut [u32]) {
 
 impl CaptureScratch {
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
-    /// depth; all of them active. The counting sort by cell runs in parallel over chunks of
-    /// the index range (the others go to one bucket past the last cell); then each row in
-    /// parallel gathers its slots and sorts its cells.
+    /// depth; all of them active. The rows come from the shared stable counting sort (in
+    /// parallel over chunks of the index range; the others go to one bucket past the last
+    /// row); then each row in parallel counts its particles into its cells, in index
+    /// order, and sorts each cell.
     pub(super) fn bin(
         &mut self,
         p: &CaptureParams,
@@ -92,6 +121,7 @@ impl CaptureScratch {
         keep: impl Fn(usize) -> bool + Sync,
     ) {
         let (w, cells) = (p.width as usize, p.dims().len());
+        let hgt = cells / w.max(1);
         let cell_of = |i: usize| {
             if keep(i) {
                 let c = pos(i);
@@ -101,53 +131,87 @@ impl CaptureScratch {
                 cells as u32
             }
         };
-        let mut order = Vec::new();
+        self.cell.clear();
+        self.cell.par_extend((0..n).into_par_iter().map(cell_of));
+        self.alive.clear();
+        self.alive.par_extend(
+            self.cell
+                .par_iter()
+                .map(|&c| AtomicBool::new((c as usize) < cells)),
+        );
+        let cell = &self.cell;
         {
             let (mut keys, mut sort) = (Vec::new(), SortScratch::default());
             counting_sort_by(
                 n,
-                cell_of,
-                cells + 1,
+                |i| (cell[i] as usize / w.max(1)) as u32,
+                hgt + 1,
                 &mut keys,
-                &mut self.start,
-                &mut order,
+                &mut self.rows,
+                &mut self.row_list,
                 None,
                 &mut sort,
             );
         }
-        // The bucket of the others starts where the last cell ends.
-        self.start.truncate(cells + 1);
-        let kept = self.start[cells] as usize;
+        // The bucket of the others starts where the last row ends.
+        self.rows.truncate(hgt + 1);
+        let kept = self.rows[hgt] as usize;
+        self.row_list.truncate(kept);
         self.slots.clear();
         self.slots.resize(kept, Slot::default());
+        self.start.clear();
+        self.start.resize(cells + 1, kept as u32);
         let cam = p.camera_y;
-        let (start, order) = (&self.start, &order);
-        let mut rows = Vec::with_capacity(cells / w.max(1));
-        let mut rest = &mut self.slots[..];
-        for z in 0..cells / w.max(1) {
-            let (a, b) = (start[z * w] as usize, start[(z + 1) * w] as usize);
-            let (row, tail) = rest.split_at_mut(b - a);
-            rows.push((z, row));
-            rest = tail;
+        let (rows, list) = (&self.rows, &self.row_list);
+        let mut parts = Vec::with_capacity(hgt);
+        let (mut rest, mut starts) = (&mut self.slots[..], &mut self.start[..]);
+        for z in 0..hgt {
+            let (row, tail) = rest.split_at_mut((rows[z + 1] - rows[z]) as usize);
+            let (st, stail) = starts.split_at_mut(w);
+            parts.push((z, row, st));
+            (rest, starts) = (tail, stail);
         }
-        rows.into_par_iter().for_each(|(z, row)| {
-            let base = start[z * w] as usize;
-            let mut keys = Vec::with_capacity(row.len());
-            for (k, s) in (base..).zip(row.iter_mut()) {
-                let i = order[k].load(Relaxed);
-                *s = Slot {
+        parts.into_par_iter().for_each(|(z, row, st)| {
+            let base = rows[z];
+            let members = &list[base as usize..rows[z + 1] as usize];
+            // Counts per cell, then the cells' starts, then the slots in index order.
+            let mut fill = vec![0u32; w];
+            for i in members {
+                fill[cell[i.load(Relaxed) as usize] as usize - z * w] += 1;
+            }
+            let mut at = 0u32;
+            for (s, f) in st.iter_mut().zip(fill.iter_mut()) {
+                *s = base + at;
+                at += *f;
+                *f = *s - base;
+            }
+            let mut keys = vec![0u32; row.len()];
+            for i in members {
+                let i = i.load(Relaxed);
+                let f = &mut fill[cell[i as usize] as usize - z * w];
+                let s = Slot {
                     pos: pos(i as usize),
                     index: i,
                 };
-                keys.push(depth_key(s.g(cam)));
+                keys[*f as usize] = depth_key(s.g(cam));
+                row[*f as usize] = s;
+                *f += 1;
             }
-            for c in z * w..(z + 1) * w {
-                let (a, e) = (start[c] as usize - base, start[c + 1] as usize - base);
+            for x in 0..w {
+                let a = (st[x] - base) as usize;
+                let e = st.get(x + 1).map_or(row.len(), |&s| (s - base) as usize);
                 sort_cell(&mut row[a..e], &mut keys[a..e]);
             }
         });
         self.live.clear();
         self.live.extend_from_slice(&self.start[..cells]);
+    }
+
+    /// The particles of row `z` in index order (peeled ones too: see `alive`).
+    pub(super) fn row(&self, z: usize) -> impl Iterator<Item = usize> + '_ {
+        self.row_list[self.rows[z] as usize..self.rows[z + 1] as usize]
+            .iter()
+            .map(|i| i.load(Relaxed) as usize)
     }
 
     /// Active particles.

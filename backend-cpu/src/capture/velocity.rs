@@ -6,14 +6,16 @@ use super::{reach_cells, CaptureScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
-use wide::{f32x4 as fvec, i32x4 as ivec, CmpGt, CmpLt};
+use std::sync::atomic::Ordering::Relaxed;
+use wide::{f32x4 as fvec, CmpGt, CmpLt};
 
-/// A particle that can carry weight at some pixel (a "head" of its cell): its particle
-/// index and its slot in the cells (8 bytes; the splat reads the rest once per head).
+/// A particle that can carry weight at some pixel (a "head" of its cell), with what the
+/// splat needs of it: its centre and velocity, the column of its cell.
 #[derive(Clone, Copy, Debug)]
 struct Head {
-    index: u32,
-    slot: u32,
+    pos: [f32; 3],
+    v: [f32; 3],
+    col: u32,
 }
 
 /// Pixel rows per band of the velocity splat (a band writes its rows only).
@@ -39,35 +41,52 @@ impl Block {
         w: fvec::ZERO,
     };
 
-    /// Adds a head's terms into the lanes where `lanes` is all ones: surface points
-    /// `(px, y, ·)`, the row's `dz²` given. Lane by lane the same operations as
-    /// `velocity_weight(distance2(..))` and the sums' `+=` (no fused multiply-add), so
-    /// the vector form has the scalar one's bits.
+    /// Adds a head's terms into the four pixels: surface points `(px, y, ·)`, the row's
+    /// `dz²` given. Lane by lane the same operations as `velocity_weight(distance2(..))`
+    /// and the sums' `+=` (no fused multiply-add), so the vector form has the scalar
+    /// one's bits. `FINITE`: every component of the velocity is finite.
     #[inline(always)]
-    fn splat(&mut self, lanes: fvec, px: fvec, pos: [f32; 3], dz2: f32, v: [f32; 3], hh: f32) {
-        let dx = fvec::splat(pos[0]) - px;
-        let dy = fvec::splat(pos[1]) - self.y;
-        let d2 = (dx * dx + dy * dy) + fvec::splat(dz2);
-        let q = fvec::ONE - d2 / fvec::splat(hh);
+    fn splat<const FINITE: bool>(&mut self, px: fvec, hd: &Lanes, dz2: fvec, hh: fvec) {
+        let dx = hd.x - px;
+        let dy = hd.y - self.y;
+        let d2 = (dx * dx + dy * dy) + dz2;
+        let q = fvec::ONE - d2 / hh;
         let t = q * q * q;
-        // As `d2 < h²`, then `velocity_weight > 0` (NaN, i.e. no fluid, fails both).
-        let hit = lanes & d2.cmp_lt(fvec::splat(hh)) & t.cmp_gt(fvec::ZERO);
-        if v.iter().all(|c| c.is_finite()) {
-            // The weight itself masked (0 where not added): `a + 0·v` is `a`, as `0·v` is
-            // ±0 for a finite `v` and a sum that starts at +0 is never −0 (x + y = −0 only
-            // when both are −0).
-            let wm = t & hit;
-            for (a, c) in self.v.iter_mut().zip(v) {
-                *a += wm * fvec::splat(c);
-            }
+        if FINITE {
+            // The weight itself masked (0 where `q ≤ 0`, i.e. no weight, and NaN, i.e. no
+            // fluid): `a + 0·v` is `a`, as `0·v` is ±0 for a finite `v` and a sum that
+            // starts at +0 is never −0 (x + y = −0 only when both are −0); a weight that
+            // underflows to 0 adds nothing either.
+            let wm = t & q.cmp_gt(fvec::ZERO);
+            self.v[0] += wm * hd.v[0];
+            self.v[1] += wm * hd.v[1];
+            self.v[2] += wm * hd.v[2];
             self.w += wm;
         } else {
-            // 0·∞ is NaN: the lanes without weight keep their sums by selection.
-            for (a, c) in self.v.iter_mut().zip(v) {
-                *a = hit.blend(*a + t * fvec::splat(c), *a);
+            // As `d2 < h²`, then `velocity_weight > 0` (NaN fails both). 0·∞ is NaN: the
+            // lanes without weight keep their sums by selection.
+            let hit = d2.cmp_lt(hh) & t.cmp_gt(fvec::ZERO);
+            for (a, c) in self.v.iter_mut().zip(hd.v) {
+                *a = hit.blend(*a + t * c, *a);
             }
             self.w = hit.blend(self.w + t, self.w);
         }
+    }
+}
+
+/// A head's centre x and y and velocity in every lane.
+struct Lanes {
+    x: fvec,
+    y: fvec,
+    v: [fvec; 3],
+}
+
+/// Adds a head's terms into a row's blocks `line` (pixel centres `spx`).
+#[inline(always)]
+fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, dz2: f32, hh: f32) {
+    let (dz2, hh) = (fvec::splat(dz2), fvec::splat(hh));
+    for (blk, &px) in line.iter_mut().zip(spx) {
+        blk.splat::<FINITE>(px, hd, dz2, hh);
     }
 }
 
@@ -85,6 +104,7 @@ impl Block {
 pub(super) fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
+    pos: impl Fn(usize) -> [f32; 3] + Sync,
     vel: impl Fn(usize) -> [f32; 3] + Sync,
     depth: &[f32],
     velocity: &mut [f32],
@@ -143,29 +163,29 @@ pub(super) fn capture_velocity(
         .filter(|d| is_fluid(**d))
         .fold(0.0f32, |a, d| a.max(d.abs()));
     let margin = h * (1.0 + 1e-3) + 8.0 * f32::EPSILON * (cam.abs() + 2.0 * dabs + 2.0 * h);
-    // Each row's heads in particle order.
+    // Each row's heads in particle order: the active particles that pass the cut (in a
+    // cell sorted by depth the cut is a prefix, as `g − D` rounds monotonically in `g`).
     let heads: Vec<Vec<Head>> = (0..hgt)
         .into_par_iter()
         .map(|z| {
             let mut out = Vec::new();
-            for x in 0..w {
-                let c = z * w + x;
-                let top = dmax[c];
-                if top == f32::NEG_INFINITY {
+            for i in bins.row(z) {
+                if !bins.alive[i].load(Relaxed) {
                     continue;
                 }
-                let first = bins.live[c] as usize;
-                for (j, sl) in bins.active(c).iter().enumerate() {
-                    if sl.g(cam) - top >= margin {
-                        break;
-                    }
-                    out.push(Head {
-                        index: sl.index,
-                        slot: (first + j) as u32,
-                    });
+                let c = bins.cell[i] as usize;
+                let top = dmax[c];
+                let c3 = pos(i);
+                // (A NaN depth fails the cut here; it has no weight anywhere.)
+                if top == f32::NEG_INFINITY || !((cam - c3[1]) - top < margin) {
+                    continue;
                 }
+                out.push(Head {
+                    pos: c3,
+                    v: vel(i),
+                    col: (c % w) as u32,
+                });
             }
-            out.sort_unstable_by_key(|hd| hd.index);
             out
         })
         .collect();
@@ -179,8 +199,6 @@ pub(super) fn capture_velocity(
             }))
         })
         .collect();
-    // The column of each lane of block 0.
-    let lane_x = ivec::new([0, 1, 2, 3]);
     velocity
         .par_chunks_mut(3 * w * SPLAT_BAND)
         .enumerate()
@@ -212,10 +230,13 @@ pub(super) fn capture_velocity(
             {
                 let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
                 for hd in row {
-                    let pos = bins.slots[hd.slot as usize].pos;
-                    let v = vel(hd.index as usize);
-                    // The column of its cell.
-                    let cx = p.pixel_of(pos[0], pos[2]).0 as usize;
+                    let cx = hd.col as usize;
+                    let finite = hd.v.iter().all(|c| c.is_finite());
+                    let lanes = Lanes {
+                        x: fvec::splat(hd.pos[0]),
+                        y: fvec::splat(hd.pos[1]),
+                        v: hd.v.map(fvec::splat),
+                    };
                     for z in r0..=r1 {
                         let e = reach[z.abs_diff(cz)];
                         if e == 0 {
@@ -224,22 +245,23 @@ pub(super) fn capture_velocity(
                         // The squared distance is (dx² + dy²) + dz², rounded at each step:
                         // at least dz² rounded (rounding is monotone), so a row with
                         // dz² ≥ h² has no weight, exactly.
-                        let dz = pos[2] - spz[z - z_lo];
+                        let dz = hd.pos[2] - spz[z - z_lo];
                         let dz2 = dz * dz;
                         // (NaN is not near.)
                         let near = dz2 < hh;
                         if !near {
                             continue;
                         }
-                        let (x0, x1) = (cx.saturating_sub(e - 1), (cx + e - 1).min(w - 1));
-                        let (b0, b1) = (x0 / LANES, x1 / LANES);
+                        // The blocks of columns cx ± (e − 1). Their other lanes may take
+                        // terms too: a lane's test is exact, and a pixel in reach of no
+                        // head's cell has no weight from any particle.
+                        let (b0, b1) = ((cx.saturating_sub(e - 1)) / LANES, (cx + e - 1) / LANES);
+                        let b1 = b1.min(bw - 1);
                         let line = &mut blocks[(z - z_lo) * bw..][b0..=b1];
-                        // The lanes of columns x0..=x1.
-                        let (lo, hi) = (ivec::splat(x0 as i32 - 1), ivec::splat(x1 as i32 + 1));
-                        for ((b, blk), &px) in (b0..).zip(line).zip(&spx[b0..=b1]) {
-                            let x = lane_x + ivec::splat((b * LANES) as i32);
-                            let lanes: fvec = bytemuck::cast(x.cmp_gt(lo) & x.cmp_lt(hi));
-                            blk.splat(lanes, px, pos, dz2, v, hh);
+                        if finite {
+                            splat_line::<true>(line, &spx[b0..=b1], &lanes, dz2, hh);
+                        } else {
+                            splat_line::<false>(line, &spx[b0..=b1], &lanes, dz2, hh);
                         }
                     }
                 }
