@@ -177,7 +177,8 @@ pub(super) fn capture_velocity(
                 let top = dmax[c];
                 let c3 = pos(i);
                 // (A NaN depth fails the cut here; it has no weight anywhere.)
-                if top == f32::NEG_INFINITY || !((cam - c3[1]) - top < margin) {
+                let near = (cam - c3[1]) - top < margin;
+                if top == f32::NEG_INFINITY || !near {
                     continue;
                 }
                 out.push(Head {
