@@ -129,20 +129,21 @@ pub(super) fn capture_velocity(
         })
         .collect();
     // The deepest fluid surface within k cells of each cell (−∞ where none): a separable
-    // max over rows, then columns.
+    // max over rows (of each row padded with k cells of −∞ each side), then columns. (Of
+    // equal values, either zero may win: the cut below gives the same for both.)
     let mut dmax_rows = vec![f32::NEG_INFINITY; w * hgt];
     dmax_rows
         .par_chunks_mut(w)
         .enumerate()
         .for_each(|(z, row)| {
-            let src = &depth[z * w..(z + 1) * w];
-            for (x, o) in row.iter_mut().enumerate() {
-                let (x0, x1) = (x.saturating_sub(k), (x + k).min(w - 1));
-                for &d in &src[x0..=x1] {
-                    if is_fluid(d) && d > *o {
-                        *o = d;
-                    }
+            let mut pad = vec![f32::NEG_INFINITY; w + 2 * k];
+            for (o, &d) in pad[k..].iter_mut().zip(&depth[z * w..(z + 1) * w]) {
+                if is_fluid(d) {
+                    *o = d;
                 }
+            }
+            for (x, o) in row.iter_mut().enumerate() {
+                *o = pad[x..=x + 2 * k].iter().fold(f32::NEG_INFINITY, |a, &d| a.max(d));
             }
         });
     let mut dmax = vec![f32::NEG_INFINITY; w * hgt];
@@ -150,9 +151,7 @@ pub(super) fn capture_velocity(
         let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
         for cz in z0..=z1 {
             for (o, &d) in row.iter_mut().zip(&dmax_rows[cz * w..(cz + 1) * w]) {
-                if d > *o {
-                    *o = d;
-                }
+                *o = o.max(d);
             }
         }
     });
