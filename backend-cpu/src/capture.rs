@@ -2,7 +2,8 @@
 //! the particles that can reach it, and a layer touches only the particles near its surface.
 //!
 //! ## The cells
-//! Particles are binned by the pixel containing their centre (a stable counting sort), and
+//! Particles are binned by the pixel containing their centre (a stable counting sort by
+//! row, then each row's particles counted into its cells in index order), and
 //! each pixel's "cell" is sorted by `g = camera_y − y`, the depth of the centre below the
 //! camera (top first). The active particles of a cell are the tail `[live, end)` of its list;
 //! peeling moves the peeled ones in front of `live`, keeping the tail sorted.
@@ -17,7 +18,8 @@
 //! A particle more than `h` below every surface point within the kernel's reach of its
 //! cell has weight 0 everywhere; in a cell sorted by `g` those form the tail, so only the
 //! heads of the cells take part (the cut is at the deepest surface in reach, with the
-//! rounding margin). Each row's heads are put in particle order once; each band of pixel
+//! rounding margin). Each row's heads are tagged, then picked in particle order from the
+//! row's list of its particles in index order; each band of pixel
 //! rows then splats the rows of heads that reach it, top to bottom, into its pixels with
 //! [`velocity_weight`](spindrift_core::capture::velocity_weight): every pixel sums the same terms in the same order as a splat of
 //! all active particles in (row, index) order would, without a sort per pixel.
@@ -41,7 +43,6 @@ use spindrift_core::capture::{
     CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::EMPTY;
-use std::sync::atomic::Ordering::Relaxed;
 use velocity::capture_velocity;
 
 pub use cells::CaptureScratch;
@@ -123,7 +124,7 @@ fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &m
 fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambda: f32) -> usize {
     let w = p.width as usize;
     let cam = p.camera_y;
-    let (start, live, alive) = (&bins.start, &mut bins.live, &bins.alive);
+    let (start, live) = (&bins.start, &mut bins.live);
     let mut parts = Vec::new();
     let mut slots = &mut bins.slots[..];
     let mut lives = &mut live[..];
@@ -152,7 +153,6 @@ fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambd
                 for k in a..e {
                     let s = row[k];
                     if peel_test(particle_depth(cam, s.pos[1], p.radius), d, lambda) {
-                        alive[s.index as usize].store(false, Relaxed);
                         row[front] = s;
                         front += 1;
                     } else {
@@ -288,7 +288,8 @@ fn capture_layers<'a>(
         let clock = std::time::Instant::now();
         capture_depth(p, bins, empty, depth);
         let d = clock.elapsed().as_secs_f64();
-        capture_velocity(p, bins, &pos, &vel, depth, velocity);
+        let epoch = bins.next_epoch();
+        capture_velocity(p, bins, epoch, &pos, &vel, depth, velocity);
         let v = clock.elapsed().as_secs_f64() - d;
         t.depth += d;
         t.velocity += v;
@@ -332,7 +333,8 @@ impl Capture for CpuBackend {
         let mut bins = CaptureScratch::default();
         bins.bin(params, n, pos, |i| active[i] > 0.5);
         capture_depth(params, &bins, EMPTY, depth);
-        capture_velocity(params, &bins, pos, vel, depth, velocity);
+        let epoch = bins.next_epoch();
+        capture_velocity(params, &bins, epoch, pos, vel, depth, velocity);
         Ok(())
     }
 

@@ -7,7 +7,7 @@ use crate::bin::{counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
 use std::sync::atomic::Ordering::Relaxed;
-use std::sync::atomic::{AtomicBool, AtomicU32};
+use std::sync::atomic::{AtomicU32, AtomicU8};
 
 /// A particle in its cell: centre and index (16 bytes; its depth `g = camera_y − y` is
 /// recomputed where needed, the same rounding every time).
@@ -38,10 +38,10 @@ pub struct CaptureScratch {
     /// `rows[z]..rows[z + 1]` of `row_list` (what the velocity pass walks for its heads).
     rows: Vec<u32>,
     row_list: Vec<AtomicU32>,
-    /// The cell of each particle (the number of cells where not binned).
-    pub(super) cell: Vec<u32>,
-    /// Whether each particle is binned and not peeled.
-    pub(super) alive: Vec<AtomicBool>,
+    /// Per particle, the last velocity pass that found it a head (its `epoch`).
+    pub(super) head: Vec<AtomicU8>,
+    /// The tag of the current velocity pass (0: none yet).
+    epoch: u8,
 }
 
 impl Clone for CaptureScratch {
@@ -53,12 +53,12 @@ impl Clone for CaptureScratch {
             live: self.live.clone(),
             rows: self.rows.clone(),
             row_list: load(&self.row_list),
-            cell: self.cell.clone(),
-            alive: self
-                .alive
+            head: self
+                .head
                 .iter()
-                .map(|a| AtomicBool::new(a.load(Relaxed)))
+                .map(|a| AtomicU8::new(a.load(Relaxed)))
                 .collect(),
+            epoch: self.epoch,
         }
     }
 }
@@ -122,29 +122,22 @@ impl CaptureScratch {
     ) {
         let (w, cells) = (p.width as usize, p.dims().len());
         let hgt = cells / w.max(1);
-        let cell_of = |i: usize| {
+        // The row of each particle (`hgt` where not binned), sorted; its column is
+        // recomputed where the entries are written (the same rounding).
+        let row_of = |i: usize| {
             if keep(i) {
                 let c = pos(i);
-                let (x, z) = p.pixel_of(c[0], c[2]);
-                z * p.width + x
+                p.pixel_of(c[0], c[2]).1
             } else {
-                cells as u32
+                hgt as u32
             }
         };
-        self.cell.clear();
-        self.cell.par_extend((0..n).into_par_iter().map(cell_of));
-        self.alive.clear();
-        self.alive.par_extend(
-            self.cell
-                .par_iter()
-                .map(|&c| AtomicBool::new((c as usize) < cells)),
-        );
-        let cell = &self.cell;
+        let column = |i: usize| p.pixel_of(pos(i)[0], 0.0).0 as usize;
         {
             let (mut keys, mut sort) = (Vec::new(), SortScratch::default());
             counting_sort_by(
                 n,
-                |i| (cell[i] as usize / w.max(1)) as u32,
+                row_of,
                 hgt + 1,
                 &mut keys,
                 &mut self.rows,
@@ -153,6 +146,9 @@ impl CaptureScratch {
                 &mut sort,
             );
         }
+        self.head.clear();
+        self.head.resize_with(n, || AtomicU8::new(0));
+        self.epoch = 0;
         // The bucket of the others starts where the last row ends.
         self.rows.truncate(hgt + 1);
         let kept = self.rows[hgt] as usize;
@@ -177,7 +173,7 @@ impl CaptureScratch {
             // Counts per cell, then the cells' starts, then the slots in index order.
             let mut fill = vec![0u32; w];
             for i in members {
-                fill[cell[i.load(Relaxed) as usize] as usize - z * w] += 1;
+                fill[column(i.load(Relaxed) as usize)] += 1;
             }
             let mut at = 0u32;
             for (s, f) in st.iter_mut().zip(fill.iter_mut()) {
@@ -188,7 +184,7 @@ impl CaptureScratch {
             let mut keys = vec![0u32; row.len()];
             for i in members {
                 let i = i.load(Relaxed);
-                let f = &mut fill[cell[i as usize] as usize - z * w];
+                let f = &mut fill[column(i as usize)];
                 let s = Slot {
                     pos: pos(i as usize),
                     index: i,
@@ -207,7 +203,17 @@ impl CaptureScratch {
         self.live.extend_from_slice(&self.start[..cells]);
     }
 
-    /// The particles of row `z` in index order (peeled ones too: see `alive`).
+    /// Starts a velocity pass: its tag for [`CaptureScratch::head`].
+    pub(super) fn next_epoch(&mut self) -> u8 {
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.head.iter_mut().for_each(|h| *h.get_mut() = 0);
+            self.epoch = 1;
+        }
+        self.epoch
+    }
+
+    /// The particles of row `z` in index order (peeled ones too).
     pub(super) fn row(&self, z: usize) -> impl Iterator<Item = usize> + '_ {
         self.row_list[self.rows[z] as usize..self.rows[z + 1] as usize]
             .iter()

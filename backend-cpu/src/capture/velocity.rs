@@ -9,15 +9,6 @@ use spindrift_core::is_fluid;
 use std::sync::atomic::Ordering::Relaxed;
 use wide::{f32x4 as fvec, CmpGt, CmpLt};
 
-/// A particle that can carry weight at some pixel (a "head" of its cell), with what the
-/// splat needs of it: its centre and velocity, the column of its cell.
-#[derive(Clone, Copy, Debug)]
-struct Head {
-    pos: [f32; 3],
-    v: [f32; 3],
-    col: u32,
-}
-
 /// Pixel rows per band of the velocity splat (a band writes its rows only).
 const SPLAT_BAND: usize = 4;
 
@@ -97,13 +88,15 @@ fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, 
 /// point, so in a cell sorted by `g` the particles from the first one with `g − D ≥ M`
 /// on carry none — `D` the deepest surface within reach of the cell, `M` the rounding
 /// margin at the deepest surface of the layer (the depth pass's bound, with the surface
-/// for the sphere). Each row's heads are put in particle order once; then each band of
+/// for the sphere). Each row's heads are tagged with `epoch`, then picked from the row's
+/// particles in index order; then each band of
 /// pixel rows takes the rows of heads that reach it in order, top to bottom, and adds
 /// their terms into its pixels: every pixel sums the terms of the splat of all active
 /// particles, in its (row, index) order.
 pub(super) fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
+    epoch: u8,
     pos: impl Fn(usize) -> [f32; 3] + Sync,
     vel: impl Fn(usize) -> [f32; 3] + Sync,
     depth: &[f32],
@@ -143,7 +136,9 @@ pub(super) fn capture_velocity(
                 }
             }
             for (x, o) in row.iter_mut().enumerate() {
-                *o = pad[x..=x + 2 * k].iter().fold(f32::NEG_INFINITY, |a, &d| a.max(d));
+                *o = pad[x..=x + 2 * k]
+                    .iter()
+                    .fold(f32::NEG_INFINITY, |a, &d| a.max(d));
             }
         });
     let mut dmax = vec![f32::NEG_INFINITY; w * hgt];
@@ -162,29 +157,30 @@ pub(super) fn capture_velocity(
         .filter(|d| is_fluid(**d))
         .fold(0.0f32, |a, d| a.max(d.abs()));
     let margin = h * (1.0 + 1e-3) + 8.0 * f32::EPSILON * (cam.abs() + 2.0 * dabs + 2.0 * h);
-    // Each row's heads in particle order: the active particles that pass the cut (in a
-    // cell sorted by depth the cut is a prefix, as `g − D` rounds monotonically in `g`).
-    let heads: Vec<Vec<Head>> = (0..hgt)
+    // Each row's heads in particle order: the heads of its cells (the active particles
+    // from the top down to the cut) tagged with the pass's epoch, then the tagged ones
+    // picked from the row's list in index order, each with the column of its cell (8 bytes
+    // a head: the splat reads its centre and velocity, in index order).
+    let heads: Vec<Vec<(u32, u32)>> = (0..hgt)
         .into_par_iter()
         .map(|z| {
+            for c in z * w..(z + 1) * w {
+                let top = dmax[c];
+                if top == f32::NEG_INFINITY {
+                    continue;
+                }
+                for sl in bins.active(c) {
+                    if sl.g(cam) - top >= margin {
+                        break;
+                    }
+                    bins.head[sl.index as usize].store(epoch, Relaxed);
+                }
+            }
             let mut out = Vec::new();
             for i in bins.row(z) {
-                if !bins.alive[i].load(Relaxed) {
-                    continue;
+                if bins.head[i].load(Relaxed) == epoch {
+                    out.push((i as u32, p.pixel_of(pos(i)[0], 0.0).0));
                 }
-                let c = bins.cell[i] as usize;
-                let top = dmax[c];
-                let c3 = pos(i);
-                // (A NaN depth fails the cut here; it has no weight anywhere.)
-                let near = (cam - c3[1]) - top < margin;
-                if top == f32::NEG_INFINITY || !near {
-                    continue;
-                }
-                out.push(Head {
-                    pos: c3,
-                    v: vel(i),
-                    col: (c % w) as u32,
-                });
             }
             out
         })
@@ -229,13 +225,14 @@ pub(super) fn capture_velocity(
                 .skip(z_lo.saturating_sub(k))
             {
                 let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
-                for hd in row {
-                    let cx = hd.col as usize;
-                    let finite = hd.v.iter().all(|c| c.is_finite());
+                for &(i, cx) in row {
+                    let (c3, v) = (pos(i as usize), vel(i as usize));
+                    let cx = cx as usize;
+                    let finite = v.iter().all(|c| c.is_finite());
                     let lanes = Lanes {
-                        x: fvec::splat(hd.pos[0]),
-                        y: fvec::splat(hd.pos[1]),
-                        v: hd.v.map(fvec::splat),
+                        x: fvec::splat(c3[0]),
+                        y: fvec::splat(c3[1]),
+                        v: v.map(fvec::splat),
                     };
                     for z in r0..=r1 {
                         let e = reach[z.abs_diff(cz)];
@@ -245,7 +242,7 @@ pub(super) fn capture_velocity(
                         // The squared distance is (dx² + dy²) + dz², rounded at each step:
                         // at least dz² rounded (rounding is monotone), so a row with
                         // dz² ≥ h² has no weight, exactly.
-                        let dz = hd.pos[2] - spz[z - z_lo];
+                        let dz = c3[2] - spz[z - z_lo];
                         let dz2 = dz * dz;
                         // (NaN is not near.)
                         let near = dz2 < hh;
