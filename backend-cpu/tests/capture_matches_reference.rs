@@ -248,3 +248,65 @@ fn capture_velocity_keeps_particles_whose_depth_ulp_exceeds_the_kernel() {
         assert!((a - b).abs() <= VEL_TOL, "{v:?} vs {:?}", vel[0]);
     }
 }
+
+#[test]
+fn capture_frame_of_more_layers_than_head_tags_matches_the_chain() {
+    // The velocity passes tag their heads with a byte that wraps after 255 passes; 300
+    // layers, with a scratch reused from another frame, must still give each layer of the
+    // chain of single-layer captures and peels.
+    // A column of 320 particles 0.25·d_p apart at one pixel centre (λ = 0.1·d_p peels one
+    // a layer), and one particle a pixel beside it at the height of the column's top in
+    // layer 256: a head of layer 1 (its own surface), peeled after it, and in reach of the
+    // column then, so a tag left from layer 1 would add its weight there.
+    let dp = 0.02;
+    let p = CaptureParams::new(1.0, 0.7, 5.0, dp, dp, 2.0 * dp).unwrap();
+    let (cx, cz) = p.pixel_centre(20, 15);
+    let (mut pos, mut vel) = (vec![[cx + dp, 64.0 * 0.25 * dp, cz]], vec![[3.0, 2.0, 1.0]]);
+    for i in 0..320 {
+        pos.push([cx, 0.25 * dp * i as f32, cz]);
+        vel.push([0.1 * i as f32, -1.0, 0.5]);
+    }
+    let b = CpuBackend::new();
+    let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+    let (fp, fv) = (flat(&pos), flat(&vel));
+    let (layers, lambda) = (300, 0.1 * dp);
+    let mut scratch = CaptureScratch::default();
+    let mut active = Vec::new();
+    let half = pos.len() / 2;
+    capture_frame(
+        &p,
+        &pos[..half],
+        &vel[..half],
+        3,
+        lambda,
+        &mut scratch,
+        &mut active,
+    );
+    let (caps, _) = capture_frame(&p, &pos, &vel, layers, lambda, &mut scratch, &mut active);
+    let npx = p.dims().len();
+    let mut act = vec![1.0f32; pos.len()];
+    let (mut depth, mut velocity) = (b.alloc(npx).unwrap(), b.alloc(3 * npx).unwrap());
+    let mut nonempty = 0;
+    for (l, cap) in caps.iter().enumerate() {
+        b.capture_layer(&p, &fp, &fv, &act, &mut depth, &mut velocity)
+            .unwrap();
+        for (a, c) in depth.iter().zip(&cap.depth) {
+            assert!(
+                if c.is_finite() { a == c } else { *a == EMPTY },
+                "layer {l}"
+            );
+        }
+        let differ = velocity
+            .iter()
+            .zip(&cap.velocity)
+            .position(|(a, c)| a.to_bits() != c.to_bits());
+        assert_eq!(
+            differ, None,
+            "layer {l}: velocity differs at this component"
+        );
+        nonempty += usize::from(cap.fluid_pixels() > 0);
+        b.peel(&p, &fp, &depth, lambda, &mut act).unwrap();
+    }
+    // Enough layers hold fluid for the tags to have wrapped while heads were found.
+    assert!(nonempty > 256, "{nonempty} layers with fluid");
+}
