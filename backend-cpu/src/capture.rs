@@ -3,7 +3,7 @@
 //!
 //! ## The cells
 //! Particles are binned by the pixel containing their centre (a stable counting sort by
-//! row, then each row's particles counted into its cells in index order), and
+//! row, then each row's by column with the same sort, so each cell in index order), and
 //! each pixel's "cell" is sorted by `g = camera_y − y`, the depth of the centre below the
 //! camera (top first). The active particles of a cell are the tail `[live, end)` of its list;
 //! peeling moves the peeled ones in front of `live`, keeping the tail sorted.
@@ -70,6 +70,12 @@ impl LayerCapture {
     pub fn fluid_pixels(&self) -> usize {
         self.depth.iter().filter(|d| d.is_finite()).count()
     }
+}
+
+/// The column of the pixel containing world x (clamped), as [`CaptureParams::pixel_of`].
+#[inline]
+fn column_of(p: &CaptureParams, x: f32) -> u32 {
+    p.pixel_of(x, 0.0).0
 }
 
 /// Cells within reach of a pixel: a particle whose disc of radius `reach` covers a pixel

@@ -3,7 +3,8 @@
 //! [`crate::bin`], so each cell lists its particles in index order — then each cell sorted
 //! by depth.
 
-use crate::bin::{counting_sort_by, SortScratch};
+use super::column_of;
+use crate::bin::{clone_atomics, counting_sort, counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
 use std::sync::atomic::Ordering::Relaxed;
@@ -46,13 +47,12 @@ pub struct CaptureScratch {
 
 impl Clone for CaptureScratch {
     fn clone(&self) -> Self {
-        let load = |v: &Vec<AtomicU32>| v.iter().map(|a| AtomicU32::new(a.load(Relaxed))).collect();
         Self {
             slots: self.slots.clone(),
             start: self.start.clone(),
             live: self.live.clone(),
             rows: self.rows.clone(),
-            row_list: load(&self.row_list),
+            row_list: clone_atomics(&self.row_list),
             head: self
                 .head
                 .iter()
@@ -111,8 +111,8 @@ impl CaptureScratch {
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
     /// depth; all of them active. The rows come from the shared stable counting sort (in
     /// parallel over chunks of the index range; the others go to one bucket past the last
-    /// row); then each row in parallel counts its particles into its cells, in index
-    /// order, and sorts each cell.
+    /// row); then each row in parallel sorts its particles by column with the same sort
+    /// (each cell in index order) and each cell by depth.
     pub(super) fn bin(
         &mut self,
         p: &CaptureParams,
@@ -132,7 +132,6 @@ impl CaptureScratch {
                 hgt as u32
             }
         };
-        let column = |i: usize| p.pixel_of(pos(i)[0], 0.0).0 as usize;
         {
             let (mut keys, mut sort) = (Vec::new(), SortScratch::default());
             counting_sort_by(
@@ -170,32 +169,28 @@ impl CaptureScratch {
         parts.into_par_iter().for_each(|(z, row, st)| {
             let base = rows[z];
             let members = &list[base as usize..rows[z + 1] as usize];
-            // Counts per cell, then the cells' starts, then the slots in index order.
-            let mut fill = vec![0u32; w];
-            for i in members {
-                fill[column(i.load(Relaxed) as usize)] += 1;
+            // The row's particles by column (the shared stable counting sort, so each
+            // cell in index order): the cells' starts, then the slots.
+            let cols: Vec<u32> = members
+                .iter()
+                .map(|i| column_of(p, pos(i.load(Relaxed) as usize)[0]))
+                .collect();
+            let (mut at, mut order) = (Vec::new(), Vec::new());
+            counting_sort(&cols, w, &mut at, &mut order, &mut SortScratch::default());
+            for (s, &a) in st.iter_mut().zip(&at) {
+                *s = base + a;
             }
-            let mut at = 0u32;
-            for (s, f) in st.iter_mut().zip(fill.iter_mut()) {
-                *s = base + at;
-                at += *f;
-                *f = *s - base;
-            }
-            let mut keys = vec![0u32; row.len()];
-            for i in members {
-                let i = i.load(Relaxed);
-                let f = &mut fill[column(i as usize)];
-                let s = Slot {
+            let mut keys = Vec::with_capacity(row.len());
+            for (slot, j) in row.iter_mut().zip(&order) {
+                let i = members[j.load(Relaxed) as usize].load(Relaxed);
+                *slot = Slot {
                     pos: pos(i as usize),
                     index: i,
                 };
-                keys[*f as usize] = depth_key(s.g(cam));
-                row[*f as usize] = s;
-                *f += 1;
+                keys.push(depth_key(slot.g(cam)));
             }
-            for x in 0..w {
-                let a = (st[x] - base) as usize;
-                let e = st.get(x + 1).map_or(row.len(), |&s| (s - base) as usize);
+            for c in at.windows(2) {
+                let (a, e) = (c[0] as usize, c[1] as usize);
                 sort_cell(&mut row[a..e], &mut keys[a..e]);
             }
         });

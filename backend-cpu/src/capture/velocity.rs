@@ -2,7 +2,7 @@
 //! cells' heads, each row of them in particle order, splatted by bands of pixel rows, a
 //! head's terms into blocks of four pixels at once (vector lanes, the scalar bits).
 
-use super::{reach_cells, CaptureScratch};
+use super::{column_of, reach_cells, CaptureScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
@@ -89,10 +89,9 @@ fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, 
 /// on carry none — `D` the deepest surface within reach of the cell, `M` the rounding
 /// margin at the deepest surface of the layer (the depth pass's bound, with the surface
 /// for the sphere). Each row's heads are tagged with `epoch`, then picked from the row's
-/// particles in index order; then each band of
-/// pixel rows takes the rows of heads that reach it in order, top to bottom, and adds
-/// their terms into its pixels: every pixel sums the terms of the splat of all active
-/// particles, in its (row, index) order.
+/// particles in index order; then each band of pixel rows takes the rows of heads that
+/// reach it in order, top to bottom, and adds their terms into its pixels: every pixel
+/// sums the terms of the splat of all active particles, in its (row, index) order.
 pub(super) fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
@@ -179,7 +178,7 @@ pub(super) fn capture_velocity(
             let mut out = Vec::new();
             for i in bins.row(z) {
                 if bins.head[i].load(Relaxed) == epoch {
-                    out.push((i as u32, p.pixel_of(pos(i)[0], 0.0).0));
+                    out.push((i as u32, column_of(p, pos(i)[0])));
                 }
             }
             out
