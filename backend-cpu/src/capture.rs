@@ -376,8 +376,8 @@ impl Capture for CpuBackend {
     fn capture_frame(
         &self,
         params: &CaptureParams,
-        positions: &Vec<f32>,
-        velocities: &Vec<f32>,
+        positions: &[f32],
+        velocities: &[f32],
         lambda: f32,
         active: &mut Vec<f32>,
         depths: &mut [Vec<f32>],
@@ -397,7 +397,8 @@ impl Capture for CpuBackend {
         if depths.is_empty() {
             return Ok(());
         }
-        // As triples (the lengths are checked multiples of 3): one bounds check a gather.
+        // The caller's slices in place, as triples (the lengths are checked multiples of
+        // 3): one bounds check a gather.
         let (p3, v3): (&[[f32; 3]], &[[f32; 3]]) = (
             bytemuck::cast_slice(&positions[..3 * n]),
             bytemuck::cast_slice(&velocities[..3 * n]),

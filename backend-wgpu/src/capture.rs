@@ -157,6 +157,9 @@ pub(crate) struct Scratch {
     counters: Grown,
     /// The peel count of each layer of a frame.
     peeled: Grown,
+    /// A frame's particle positions and velocities, uploaded from the host.
+    positions: Grown,
+    velocities: Grown,
 }
 
 /// `n` as a `u32` invocation count, `what` naming it in the capacity error.
@@ -350,7 +353,8 @@ impl WgpuBackend {
         Ok(u32::from_ne_bytes(word) as usize)
     }
 
-    /// Captures `depths.len()` layers (#D) in one submission, as the chain of
+    /// Captures `depths.len()` layers (#D) of the host's particles (uploaded into the
+    /// stage's own buffers, kept and grown between frames) in one submission, as the chain of
     /// [`Capture::capture_layer`](spindrift_core::capture::Capture::capture_layer) and
     /// [`Capture::peel`](spindrift_core::capture::Capture::peel) calls does (the same bits):
     /// layer 0 from `active`, layer i + 1 after peeling with λ = `lambda` against layer i.
@@ -361,8 +365,8 @@ impl WgpuBackend {
     pub(crate) fn capture_frame(
         &self,
         params: &CaptureParams,
-        positions: &WgpuBuffer,
-        velocities: &WgpuBuffer,
+        positions: &[f32],
+        velocities: &[f32],
         lambda: f32,
         active: &mut WgpuBuffer,
         depths: &mut [WgpuBuffer],
@@ -373,7 +377,7 @@ impl WgpuBackend {
         peeled.fill(0);
         let n = active.len;
         for (d, v) in depths.iter().zip(velocity.iter()) {
-            check_capture_buffers(params, positions.len, velocities.len, n, d.len, v.len)?;
+            check_capture_buffers(params, positions.len(), velocities.len(), n, d.len, v.len)?;
         }
         check_params(params)?;
         let px = params.dims().len();
@@ -385,23 +389,26 @@ impl WgpuBackend {
         let u = uniforms(params, nn, count(px, "pixels per image")?, lambda);
         let mut rec = self.ctx.recorder("capture_frame");
         let counts = rec.scratch(|s| &mut s.capture.peeled, "capture peeled", 4 * layers as u64)?;
+        // The particles' upload: written before this submission in queue order.
+        let bytes = |a: &[f32]| 4 * a.len() as u64;
+        let pos = rec.scratch(|s| &mut s.capture.positions, "capture positions", bytes(positions))?;
+        let vel = rec.scratch(|s| &mut s.capture.velocities, "capture velocities", bytes(velocities))?;
+        for (b, a) in [(&pos, positions), (&vel, velocities)] {
+            if !a.is_empty() {
+                self.ctx.queue.write_buffer(b, 0, bytemuck::cast_slice(a));
+            }
+        }
         for l in 0..layers {
             let b = LayerBuffers {
-                positions: &positions.buffer,
-                velocities: &velocities.buffer,
+                positions: &pos,
+                velocities: &vel,
                 active: &active.buffer,
                 depth: &depths[l].buffer,
                 velocity: &velocity[l].buffer,
             };
             record_layer(&mut rec, &u, &b)?;
             if l + 1 < layers {
-                let c = record_peel(
-                    &mut rec,
-                    &u,
-                    &positions.buffer,
-                    &depths[l].buffer,
-                    &active.buffer,
-                )?;
+                let c = record_peel(&mut rec, &u, &pos, &depths[l].buffer, &active.buffer)?;
                 rec.copy(&c, 4, &counts, 4 * l as u64, 4);
             }
         }

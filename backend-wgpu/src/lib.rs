@@ -315,8 +315,8 @@ impl Capture for WgpuBackend {
     fn capture_frame(
         &self,
         params: &CaptureParams,
-        positions: &WgpuBuffer,
-        velocities: &WgpuBuffer,
+        positions: &[f32],
+        velocities: &[f32],
         lambda: f32,
         active: &mut WgpuBuffer,
         depths: &mut [WgpuBuffer],

@@ -321,7 +321,7 @@ fn capture_frame_is_the_chain_of_trait_calls_in_one_submission() {
     let mut ds: Vec<_> = (0..layers).map(|_| g.alloc(px).unwrap()).collect();
     let mut vs: Vec<_> = (0..layers).map(|_| g.alloc(3 * px).unwrap()).collect();
     let mut k = vec![usize::MAX; layers];
-    g.capture_frame(&p, &pb, &vb, lambda, &mut act, &mut ds, &mut vs, &mut k)
+    g.capture_frame(&p, &pos, &vel, lambda, &mut act, &mut ds, &mut vs, &mut k)
         .unwrap();
     assert!(want_k.iter().all(|&k| k > 0), "{want_k:?}");
     want_k.push(0);
@@ -341,8 +341,8 @@ fn capture_frame_is_the_chain_of_trait_calls_in_one_submission() {
     let e = g
         .capture_frame(
             &p,
-            &pb,
-            &vb,
+            &pos,
+            &vel,
             lambda,
             &mut act,
             &mut ds,

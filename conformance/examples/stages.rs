@@ -302,8 +302,6 @@ fn frame_timing(
     let cp = CaptureParams::new(1.5, 0.75, 1.0, s, s, 2.0 * s)?;
     let c = fluid("bench", cp, 1);
     let np = DIMS.len();
-    let pos = upload(g, &c.positions)?;
-    let vel = upload(g, &c.velocities)?;
     let ones = upload(g, &c.active)?;
     let mut act = g.alloc(c.len())?;
     let mut ds: Vec<_> = (0..4).map(|_| g.alloc(np)).collect::<Result<_, _>>()?;
@@ -313,7 +311,16 @@ fn frame_timing(
         || {
             g.copy(&ones, &mut act)?;
             let mut k = [0; 4];
-            g.capture_frame(&cp, &pos, &vel, 2.0 * s, &mut act, &mut ds, &mut vs, &mut k)
+            g.capture_frame(
+                &cp,
+                &c.positions,
+                &c.velocities,
+                2.0 * s,
+                &mut act,
+                &mut ds,
+                &mut vs,
+                &mut k,
+            )
         },
         &|| g.wait(),
     )?;

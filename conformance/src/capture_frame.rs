@@ -1,5 +1,5 @@
 //! `capture_frame`: a backend's whole-frame capture ([`Capture::capture_frame`], what the
-//! pipeline runs) against the chain of its own [`Capture::capture_layer`] and
+//! pipeline runs, over the particles as host slices) against the chain of its own [`Capture::capture_layer`] and
 //! [`Capture::peel`] calls, bit for bit — depths, velocities, the flags left after the
 //! last peel and the peel counts — over every case of [`capture_cases`] with #D = the
 //! case's chain length + 1 (so the last peel's flags matter to nothing but the check).
@@ -21,7 +21,6 @@ type Frame = (Vec<Vec<f32>>, Vec<Vec<f32>>, Vec<f32>, Vec<usize>);
 /// per-layer calls (`chain: true`, the trait's default route).
 fn run<B: Capture>(b: &B, c: &CaptureCase, layers: usize, chain: bool) -> Result<Frame, B::Error> {
     let px = c.params.dims().len();
-    let (pos, vel) = (up(b, &c.positions)?, up(b, &c.velocities)?);
     let mut act = up(b, &c.active)?;
     let mut ds = (0..layers)
         .map(|_| b.alloc(px))
@@ -31,6 +30,7 @@ fn run<B: Capture>(b: &B, c: &CaptureCase, layers: usize, chain: bool) -> Result
         .collect::<Result<Vec<_>, _>>()?;
     let mut k = vec![usize::MAX; layers];
     if chain {
+        let (pos, vel) = (up(b, &c.positions)?, up(b, &c.velocities)?);
         for l in 0..layers {
             b.capture_layer(&c.params, &pos, &vel, &act, &mut ds[l], &mut vs[l])?;
             k[l] = if l + 1 < layers {
@@ -41,7 +41,14 @@ fn run<B: Capture>(b: &B, c: &CaptureCase, layers: usize, chain: bool) -> Result
         }
     } else {
         b.capture_frame(
-            &c.params, &pos, &vel, c.lambda, &mut act, &mut ds, &mut vs, &mut k,
+            &c.params,
+            &c.positions,
+            &c.velocities,
+            c.lambda,
+            &mut act,
+            &mut ds,
+            &mut vs,
+            &mut k,
         )?;
     }
     let d = ds.iter().map(|x| down(b, x)).collect::<Result<_, _>>()?;

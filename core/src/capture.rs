@@ -242,13 +242,17 @@ pub trait Capture: Backend {
         active: &mut Self::Buffer,
     ) -> Result<usize, Self::Error>;
 
-    /// Captures one frame of `depths.len()` layers (#D): layer 0 from the particles flagged
-    /// in `active`, layer i + 1 after [`Self::peel`] with `lambda` against layer i.
+    /// Captures one frame of `depths.len()` layers (#D) of the particles given on the host
+    /// (`positions` and `velocities`, 3 floats per particle): layer 0 from the particles
+    /// flagged in `active`, layer i + 1 after [`Self::peel`] with `lambda` against layer i.
     /// `peeled[i]` gets the number peeled after layer i (0 for the last layer); `active` is
     /// left holding the flags after the last peel. `depths`, `velocity` and `peeled` have
     /// one entry per layer ([`check_frame_buffers`]).
     ///
-    /// This is what a pipeline calls. The default chains [`Self::capture_layer`] and
+    /// This is what a pipeline calls. A pipeline's particles are on the host (a
+    /// simulator's arrays, files), so they come as slices: a host backend reads them in
+    /// place (no copy of the frame), a device backend uploads them into buffers of its own.
+    /// The default uploads them into new buffers and chains [`Self::capture_layer`] and
     /// [`Self::peel`]; a backend overrides it only with a route that gives the same bits
     /// (the CPU bins the particles once per frame, the GPU records the frame in one
     /// submission).
@@ -256,8 +260,8 @@ pub trait Capture: Backend {
     fn capture_frame(
         &self,
         params: &CaptureParams,
-        positions: &Self::Buffer,
-        velocities: &Self::Buffer,
+        positions: &[f32],
+        velocities: &[f32],
         lambda: f32,
         active: &mut Self::Buffer,
         depths: &mut [Self::Buffer],
@@ -265,11 +269,15 @@ pub trait Capture: Backend {
         peeled: &mut [usize],
     ) -> Result<(), Self::Error> {
         check_frame_buffers(depths.len(), velocity.len(), peeled.len())?;
+        let mut pos = self.alloc(positions.len())?;
+        self.upload(&mut pos, positions)?;
+        let mut vel = self.alloc(velocities.len())?;
+        self.upload(&mut vel, velocities)?;
         let layers = depths.len();
         for (l, (d, v)) in depths.iter_mut().zip(velocity.iter_mut()).enumerate() {
-            self.capture_layer(params, positions, velocities, active, d, v)?;
+            self.capture_layer(params, &pos, &vel, active, d, v)?;
             peeled[l] = if l + 1 < layers {
-                self.peel(params, positions, d, lambda, active)?
+                self.peel(params, &pos, d, lambda, active)?
             } else {
                 0
             };

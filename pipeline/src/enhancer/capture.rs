@@ -24,26 +24,24 @@ pub trait FrameCapture<B>: Send {
     ) -> Result<(Vec<LayerCapture>, CaptureTimings), Error>;
 }
 
-/// The capture of a frame on a backend `C`: the particles uploaded, one
-/// `Capture::capture_frame` (every layer and peel), the layers read back in the host
+/// The capture of a frame on a backend `C`: one `Capture::capture_frame` over the frame's
+/// particles as host slices (every layer and peel; the CPU reads them in place, a device
+/// uploads them into buffers its capture stage keeps), the layers read back in the host
 /// convention of [`LayerCapture`] (+∞ depth and zero velocity where no fluid; the trait's
-/// buffers hold the finite sentinel `EMPTY`). Two policies ([`Self::new`]): the particle
-/// buffers are kept between frames while the count stays (or freed after each frame), and
-/// the layer buffers are kept and read back (a device's) or handed over as the frame's
-/// host layers (a host backend's: no copy, new buffers next frame).
+/// buffers hold the finite sentinel `EMPTY`). The active flags (one float a particle) are
+/// kept between frames while the count stays. One policy ([`Self::new`]): the layer buffers
+/// are kept and read back (a device's) or handed over as the frame's host layers (a host
+/// backend's: no copy, new buffers next frame).
 pub struct BackendCapture<C: Capture> {
-    particles: Option<(usize, [C::Buffer; 3])>,
+    active: Option<C::Buffer>,
     layers: Vec<(C::Buffer, C::Buffer)>,
-    keep_particles: bool,
     keep_layers: bool,
 }
 
 impl<C: Capture> std::fmt::Debug for BackendCapture<C> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("BackendCapture")
-            .field("particles", &self.particles.as_ref().map(|p| p.0))
             .field("layers", &self.layers.len())
-            .field("keep_particles", &self.keep_particles)
             .field("keep_layers", &self.keep_layers)
             .finish()
     }
@@ -53,12 +51,11 @@ impl<C: Capture> BackendCapture<C>
 where
     C::Error: std::error::Error + Send + Sync + 'static,
 {
-    /// A capture with the two buffer policies (see the type's docs).
-    pub fn new(keep_particles: bool, keep_layers: bool) -> Self {
+    /// A capture with the layer-buffer policy (see the type's docs).
+    pub fn new(keep_layers: bool) -> Self {
         Self {
-            particles: None,
+            active: None,
             layers: Vec::new(),
-            keep_particles,
             keep_layers,
         }
     }
@@ -82,19 +79,12 @@ where
             bytemuck::cast_slice(&pos[..n]),
             bytemuck::cast_slice(&vel[..n]),
         );
-        let [xb, vb, mut ab] = match self.particles.take() {
-            Some((k, mut bufs)) if k == n => {
-                c.upload(&mut bufs[0], x).map_err(e)?;
-                c.upload(&mut bufs[1], v).map_err(e)?;
-                c.fill(&mut bufs[2], 1.0).map_err(e)?;
-                bufs
+        let mut ab = match self.active.take() {
+            Some(mut a) if c.len(&a) == n => {
+                c.fill(&mut a, 1.0).map_err(e)?;
+                a
             }
-            // New buffers from host vectors: one pass each (no zeroing, then a copy).
-            _ => [
-                c.host_buffer(x.to_vec()).map_err(e)?,
-                c.host_buffer(v.to_vec()).map_err(e)?,
-                c.host_buffer(vec![1.0; n]).map_err(e)?,
-            ],
+            _ => c.host_buffer(vec![1.0; n]).map_err(e)?,
         };
         if self.layers.len() != layers || self.layers.first().is_some_and(|l| c.len(&l.0) != npx) {
             self.layers = (0..layers)
@@ -105,23 +95,9 @@ where
         let (mut ds, mut vs): (Vec<_>, Vec<_>) =
             std::mem::take(&mut self.layers).into_iter().unzip();
         let mut peeled = vec![0usize; layers];
-        c.capture_frame(
-            params,
-            &xb,
-            &vb,
-            lambda,
-            &mut ab,
-            &mut ds,
-            &mut vs,
-            &mut peeled,
-        )
-        .map_err(e)?;
-        if self.keep_particles {
-            self.particles = Some((n, [xb, vb, ab]));
-        } else {
-            // The particles' copies go before the layers are read back: a lower peak.
-            drop((xb, vb, ab));
-        }
+        c.capture_frame(params, x, v, lambda, &mut ab, &mut ds, &mut vs, &mut peeled)
+            .map_err(e)?;
+        self.active = Some(ab);
         // Kept layer buffers are read back; the others are handed over (no copy where
         // they are host memory).
         let mut host = Vec::with_capacity(layers);
@@ -167,13 +143,13 @@ where
     }
 }
 
-/// The capture on the CPU backend, whatever the enhancer's backend: the particle buffers
-/// kept (no allocation a frame), the layer buffers handed over as the frame's host layers.
+/// The capture on the CPU backend, whatever the enhancer's backend: the particles read in
+/// place, the layer buffers handed over as the frame's host layers.
 pub type CpuCapture = BackendCapture<CpuBackend>;
 
 impl Default for CpuCapture {
     fn default() -> Self {
-        Self::new(true, false)
+        Self::new(false)
     }
 }
 
@@ -200,7 +176,7 @@ pub type WgpuCapture = BackendCapture<spindrift_wgpu::WgpuBackend>;
 #[cfg(feature = "wgpu")]
 impl Default for WgpuCapture {
     fn default() -> Self {
-        Self::new(true, true)
+        Self::new(true)
     }
 }
 
@@ -216,5 +192,86 @@ impl FrameCapture<spindrift_wgpu::WgpuBackend> for WgpuCapture {
         lambda: f32,
     ) -> Result<(Vec<LayerCapture>, CaptureTimings), Error> {
         self.run(g, params, pos, vel, layers, lambda)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A jittered slab of water with droplets above it (so that the layers below the first
+    /// have fluid), `n` particles at most, from a fixed seed.
+    fn cloud(n: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut r = move || {
+            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (mut pos, mut vel) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            let (x, z) = (0.3 * r(), 0.2 * r());
+            let y = if i % 10 == 0 {
+                0.15 + 0.1 * r()
+            } else {
+                0.1 * r()
+            };
+            pos.push([x, y, z]);
+            vel.push([r() - 0.5, 2.0 * r() - 1.0, r() - 0.5]);
+        }
+        (pos, vel)
+    }
+
+    fn bits(layers: &[LayerCapture]) -> Vec<(Vec<u32>, Vec<u32>, usize)> {
+        let b = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect();
+        layers
+            .iter()
+            .map(|l| (b(&l.depth), b(&l.velocity), l.particles))
+            .collect()
+    }
+
+    /// One capture driven over frames of changing counts (its flags buffer refilled or
+    /// made anew each frame) gives every frame the bits of a fresh capture and of the CPU's
+    /// host twin over the same slices; the peels leave fewer particles in each layer.
+    #[test]
+    fn cpu_capture_over_frames_of_changing_counts_is_a_fresh_capture_each_frame() {
+        let p = CaptureParams::new(0.3, 0.2, 0.3, 0.01, 0.01, 0.02).unwrap();
+        let (layers, lambda) = (4, 0.02);
+        let (pos, vel) = cloud(6000);
+        let mut kept = CpuCapture::default();
+        for n in [6000, 6000, 5993, 6000] {
+            let (x, v) = (&pos[..n], &vel[..n]);
+            let (got, _) =
+                FrameCapture::<()>::capture_frame(&mut kept, &(), &p, x, v, layers, lambda)
+                    .unwrap();
+            let (fresh, _) = FrameCapture::<()>::capture_frame(
+                &mut CpuCapture::default(),
+                &(),
+                &p,
+                x,
+                v,
+                layers,
+                lambda,
+            )
+            .unwrap();
+            let mut scratch = spindrift_cpu::capture::CaptureScratch::default();
+            let (twin, _) = spindrift_cpu::capture::capture_frame(
+                &p,
+                x,
+                v,
+                layers,
+                lambda,
+                &mut scratch,
+                &mut Vec::new(),
+            );
+            assert_eq!(bits(&got), bits(&fresh), "{n} particles");
+            assert_eq!(bits(&got), bits(&twin), "{n} particles");
+            let counts: Vec<usize> = got.iter().map(|l| l.particles).collect();
+            assert_eq!(counts[0], n);
+            assert!(counts.windows(2).all(|w| w[1] < w[0]), "{counts:?}");
+            assert!(got[layers - 1].fluid_pixels() > 0, "{counts:?}");
+        }
     }
 }

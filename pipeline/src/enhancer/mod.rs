@@ -12,9 +12,10 @@
 //! write are [`crate::ply`], [`crate::preview`] and [`crate::io::StatsLog`].
 //!
 //! Where the capture runs is a [`FrameCapture`]; both are the one driver [`BackendCapture`]
-//! over a backend's `Capture::capture_frame`: [`CpuCapture`] (the default of
-//! [`Enhancer::with_backend`]) or, with the `wgpu` feature, `WgpuCapture`
-//! (`Enhancer::use_gpu_capture`: one submission per frame). The GPU's depths are the CPU's
+//! over a backend's `Capture::capture_frame`, which takes the frame's particles as host
+//! slices: [`CpuCapture`] (the default of [`Enhancer::with_backend`]; it reads them in
+//! place) or, with the `wgpu` feature, `WgpuCapture` (`Enhancer::use_gpu_capture`: one
+//! upload and one submission per frame). The GPU's depths are the CPU's
 //! bit for bit (`capture_depth` and `peel` in the conformance table); its velocities are
 //! exact fixed-point sums, within 7·10⁻⁸ of the CPU's float32 sums, so the analysis and the
 //! diffuse particles that follow may differ in their last bits.
