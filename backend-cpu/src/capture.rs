@@ -43,7 +43,7 @@ use spindrift_core::capture::{
     CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::EMPTY;
-use velocity::capture_velocity;
+use velocity::{capture_velocity, VelocityScratch};
 
 pub use cells::CaptureScratch;
 use cells::Slot;
@@ -290,12 +290,13 @@ fn capture_layers<'a>(
     t: &mut CaptureTimings,
 ) {
     let last = layers.len().saturating_sub(1);
+    let mut scratch = VelocityScratch::default();
     for (l, ((depth, velocity), k)) in layers.zip(peeled.iter_mut()).enumerate() {
         let clock = std::time::Instant::now();
         capture_depth(p, bins, empty, depth);
         let d = clock.elapsed().as_secs_f64();
         let epoch = bins.next_epoch();
-        capture_velocity(p, bins, epoch, &pos, &vel, depth, velocity);
+        capture_velocity(p, bins, epoch, &pos, &vel, depth, velocity, &mut scratch);
         let v = clock.elapsed().as_secs_f64() - d;
         t.depth += d;
         t.velocity += v;
@@ -340,7 +341,17 @@ impl Capture for CpuBackend {
         bins.bin(params, n, pos, |i| active[i] > 0.5);
         capture_depth(params, &bins, EMPTY, depth);
         let epoch = bins.next_epoch();
-        capture_velocity(params, &bins, epoch, pos, vel, depth, velocity);
+        let mut scratch = VelocityScratch::default();
+        capture_velocity(
+            params,
+            &bins,
+            epoch,
+            pos,
+            vel,
+            depth,
+            velocity,
+            &mut scratch,
+        );
         Ok(())
     }
 

@@ -81,6 +81,14 @@ fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, 
     }
 }
 
+/// The velocity pass's per-pixel arrays, kept across the layers of a frame (fresh pages
+/// fault one by one).
+#[derive(Debug, Default)]
+pub(super) struct VelocityScratch {
+    dmax_rows: Vec<f32>,
+    dmax: Vec<f32>,
+}
+
 /// Velocity pass: the kernel-weighted mean velocity at each fluid pixel's surface point
 /// (3 floats per pixel, 0 where no fluid).
 ///
@@ -92,6 +100,7 @@ fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, 
 /// particles in index order; then each band of pixel rows takes the rows of heads that
 /// reach it in order, top to bottom, and adds their terms into its pixels: every pixel
 /// sums the terms of the splat of all active particles, in its (row, index) order.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
@@ -100,6 +109,7 @@ pub(super) fn capture_velocity(
     vel: impl Fn(usize) -> [f32; 3] + Sync,
     depth: &[f32],
     velocity: &mut [f32],
+    scratch: &mut VelocityScratch,
 ) {
     let (w, hgt) = (p.width as usize, p.height as usize);
     let (cam, h) = (p.camera_y, p.kernel_radius);
@@ -123,7 +133,9 @@ pub(super) fn capture_velocity(
     // The deepest fluid surface within k cells of each cell (−∞ where none): a separable
     // max over rows (of each row padded with k cells of −∞ each side), then columns. (Of
     // equal values, either zero may win: the cut below gives the same for both.)
-    let mut dmax_rows = vec![f32::NEG_INFINITY; w * hgt];
+    let VelocityScratch { dmax_rows, dmax } = scratch;
+    dmax_rows.clear();
+    dmax_rows.resize(w * hgt, f32::NEG_INFINITY);
     dmax_rows
         .par_chunks_mut(w)
         .enumerate()
@@ -140,7 +152,8 @@ pub(super) fn capture_velocity(
                     .fold(f32::NEG_INFINITY, |a, &d| a.max(d));
             }
         });
-    let mut dmax = vec![f32::NEG_INFINITY; w * hgt];
+    dmax.clear();
+    dmax.resize(w * hgt, f32::NEG_INFINITY);
     dmax.par_chunks_mut(w).enumerate().for_each(|(z, row)| {
         let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
         for cz in z0..=z1 {
@@ -149,7 +162,6 @@ pub(super) fn capture_velocity(
             }
         }
     });
-    drop(dmax_rows);
     // The margin of the gather's test `g − d ≥ m` (no weight), at the largest |d|.
     let dabs = depth
         .iter()
@@ -184,7 +196,6 @@ pub(super) fn capture_velocity(
             out
         })
         .collect();
-    drop(dmax);
     // Rows of blocks of LANES pixels, one more than the image's (no fluid there).
     let bw = w / LANES + 1;
     let spx: Vec<fvec> = (0..bw)

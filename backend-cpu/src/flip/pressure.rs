@@ -274,10 +274,20 @@ impl PressureSolver {
         }
         let m = self.cells.len();
         let index = &self.index;
-        let rows: Vec<(f64, [f64; 6], [u32; 6], f64)> = self
-            .cells
-            .par_iter()
-            .map(|&c| {
+        // Each row written in place (no per-step temporary: fresh pages cost a fault each).
+        self.diag.resize(m, 0.0);
+        self.coef.resize(m, [0.0; 6]);
+        self.nbr.resize(m, [NONE; 6]);
+        self.b.resize(m, 0.0);
+        (
+            &mut self.diag,
+            &mut self.coef,
+            &mut self.nbr,
+            &mut self.b,
+            &self.cells,
+        )
+            .into_par_iter()
+            .for_each(|(od, oc, on, ob, &c)| {
                 let c = c as usize;
                 let i = (c % n[0] as usize) as u32;
                 let j = ((c / n[0] as usize) % n[1] as usize) as u32;
@@ -301,19 +311,8 @@ impl PressureSolver {
                         }
                     }
                 }
-                (diag, cf, nb, rhs)
-            })
-            .collect();
-        self.diag.clear();
-        self.coef.clear();
-        self.nbr.clear();
-        self.b.clear();
-        for (d, p, nb, r) in rows {
-            self.diag.push(d);
-            self.coef.push(p);
-            self.nbr.push(nb);
-            self.b.push(r);
-        }
+                (*od, *oc, *on, *ob) = (diag, cf, nb, rhs);
+            });
         for v in [
             &mut self.x,
             &mut self.r,
@@ -403,9 +402,12 @@ impl PressureSolver {
         // The triangular factors' off-diagonal entries, scaled once here.
         let pc = &self.precon;
         let block_of = |c: usize| ranges.partition_point(|r| r.1 <= c);
-        let rows: Vec<([f64; 3], [f64; 3])> = (0..diag.len())
+        self.lower.resize(diag.len(), [0.0; 3]);
+        self.upper.resize(diag.len(), [0.0; 3]);
+        (&mut self.lower, &mut self.upper)
             .into_par_iter()
-            .map(|c| {
+            .enumerate()
+            .for_each(|(c, (ol, ou))| {
                 let (lo, hi) = ranges[block_of(c)];
                 let (mut l, mut u) = ([0.0f64; 3], [0.0f64; 3]);
                 for a in 0..3 {
@@ -418,15 +420,8 @@ impl PressureSolver {
                         u[a] = coef[c][2 * a + 1] * pc[c];
                     }
                 }
-                (l, u)
-            })
-            .collect();
-        self.lower.clear();
-        self.upper.clear();
-        for (l, u) in rows {
-            self.lower.push(l);
-            self.upper.push(u);
-        }
+                (*ol, *ou) = (l, u);
+            });
     }
 
     /// `z = M⁻¹ r` for the MIC(0) variants: forward then backward triangular solve per

@@ -44,12 +44,15 @@ pub(crate) fn sort_by_cell(
         cell_start[c + 1] += cell_start[c];
     }
     perm.resize(n, 0);
-    let mut cursor: Vec<u32> = cell_start[..nc].to_vec();
+    // The starts serve as the cursors (no per-step copy): each ends at the next cell's
+    // start, so a shift by one restores them.
     for (i, &k) in keys.iter().enumerate() {
-        let slot = &mut cursor[k as usize];
+        let slot = &mut cell_start[k as usize];
         perm[*slot as usize] = i as u32;
         *slot += 1;
     }
+    cell_start.copy_within(..nc, 1);
+    cell_start[0] = 0;
     for arr in [pos, vel] {
         tmp.resize(n, [0.0; 3]);
         tmp.par_iter_mut()
@@ -374,6 +377,56 @@ mod tests {
                             valid[f] = (ring + 1) as u8;
                         }
                     }
+                }
+            }
+        }
+    }
+
+    /// The sort by cell is a stable sort of the particles by their cell's index, with
+    /// `cell_start` the prefix counts, reused over calls of other sizes (its scratch kept):
+    /// particles outside the grid (clamped) and an empty set included.
+    #[test]
+    fn sort_by_cell_is_the_stable_sort_by_cell_with_its_starts() {
+        let g = MacGrid {
+            nx: 5,
+            ny: 4,
+            nz: 3,
+            dx: 0.1,
+        };
+        let r = |i: usize, k: u32| {
+            uniform(Counter {
+                seed: 11,
+                frame: k,
+                node: i as u32,
+                index: 0,
+            })
+        };
+        let (mut keys, mut start, mut perm, mut tmp) = (vec![], vec![], vec![], vec![]);
+        for (round, n) in [300usize, 0, 41, 300].into_iter().enumerate() {
+            let k = 10 * round as u32;
+            let pos0: Vec<[f32; 3]> = (0..n)
+                .map(|i| [0, 1, 2].map(|a| 0.7 * r(i, k + a) - 0.1))
+                .collect();
+            let vel0: Vec<[f32; 3]> = (0..n).map(|i| [i as f32, 0.5, -1.0]).collect();
+            let ids0: Vec<u32> = (0..n as u32).map(|i| 1000 + i).collect();
+            let (mut pos, mut vel, mut ids) = (pos0.clone(), vel0.clone(), ids0.clone());
+            sort_by_cell(
+                &g, &mut pos, &mut vel, &mut ids, &mut keys, &mut start, &mut perm, &mut tmp,
+            );
+            let cell = |p: &[f32; 3]| {
+                let c = g.cell_of(*p);
+                g.cell_index(c[0], c[1], c[2])
+            };
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by_key(|&i| cell(&pos0[i]));
+            assert_eq!(ids, order.iter().map(|&i| ids0[i]).collect::<Vec<_>>());
+            assert_eq!(pos, order.iter().map(|&i| pos0[i]).collect::<Vec<_>>());
+            assert_eq!(vel, order.iter().map(|&i| vel0[i]).collect::<Vec<_>>());
+            assert_eq!(start.len(), g.cell_count() + 1);
+            assert_eq!((start[0], start[g.cell_count()]), (0, n as u32));
+            for c in 0..g.cell_count() {
+                for p in &pos[start[c] as usize..start[c + 1] as usize] {
+                    assert_eq!(cell(p), c, "round {round}");
                 }
             }
         }

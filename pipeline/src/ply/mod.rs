@@ -115,6 +115,10 @@ pub fn diffuse_ply_options(diffuse_size: [f32; 3], d_p: f32, up: crate::scene::U
     }
 }
 
+/// The write buffer of a PLY file: under glibc's mmap threshold of the binary (128 KiB),
+/// so each file's buffer is reused heap, not fresh pages that fault one by one.
+const WRITE_BUFFER: usize = 64 << 10;
+
 /// Bytes of one vertex of `fluid_NNNN.ply`.
 pub const FLUID_VERTEX_BYTES: usize = 32;
 
@@ -130,7 +134,7 @@ pub fn write_fluid_ply(
     z_up: bool,
 ) -> Result<(), Error> {
     write_atomic(path, |f| {
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+        let mut w = std::io::BufWriter::with_capacity(WRITE_BUFFER, f);
         write!(
             w,
             "ply\nformat binary_little_endian 1.0\ncomment spindrift fluid particles\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float vx\nproperty float vy\nproperty float vz\nproperty uint id\nproperty float pscale\nend_header\n",
@@ -159,7 +163,7 @@ pub fn write_diffuse_ply(
     opt: &PlyOptions,
 ) -> Result<(), Error> {
     write_atomic(path, |file| {
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+        let mut w = std::io::BufWriter::with_capacity(WRITE_BUFFER, file);
         if offset == Vec3::ZERO {
             spindrift_cpu::diffuse::write_ply(&mut w, sys, tags, opt)?;
         } else {
