@@ -415,9 +415,11 @@ impl Capture for CpuBackend {
             bytemuck::cast_slice(&velocities[..3 * n]),
         );
         let (pos, vel) = (|i: usize| p3[i], |i: usize| v3[i]);
-        // Binned once for the frame, the active particles only; the cells' lists are
-        // freed when the frame ends.
-        let mut bins = CaptureScratch::default();
+        // Binned once for the frame, the active particles only, into the backend's kept
+        // scratch (or, where another call holds it, a scratch of this call's own).
+        let mut own = CaptureScratch::default();
+        let mut kept = self.capture.try_lock().ok();
+        let bins = kept.as_deref_mut().unwrap_or(&mut own);
         let flags = &*active;
         bins.bin(params, n, pos, |i| flags[i] > 0.5);
         let views = depths
@@ -425,9 +427,7 @@ impl Capture for CpuBackend {
             .zip(velocity.iter_mut())
             .map(|(d, v)| (&mut d[..], &mut v[..]));
         let mut t = CaptureTimings::default();
-        capture_layers(
-            params, &mut bins, pos, vel, EMPTY, lambda, views, peeled, &mut t,
-        );
+        capture_layers(params, bins, pos, vel, EMPTY, lambda, views, peeled, &mut t);
         bins.for_each_peeled(|i| active[i] = 0.0);
         Ok(())
     }

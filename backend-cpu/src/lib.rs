@@ -26,16 +26,34 @@ mod surface;
 use spindrift_core::error::check_len;
 use spindrift_core::{CoreError, Error, ErrorKind};
 
-/// The CPU backend. Cheap to create; holds no state but the thread pool it uses.
-#[derive(Debug, Default, Clone)]
+/// The CPU backend. Cheap to create (nothing is allocated until a stage runs); its one
+/// state is the capture stage's scratch, the cells of the particles, kept and regrown
+/// between frames as the GPU's stages keep their buffers, so that a frame's capture
+/// allocates no fresh pages (each would fault). A clone starts with empty scratch.
+#[derive(Debug, Default)]
 pub struct CpuBackend {
-    _priv: (),
+    /// The scratch of [`Capture::capture_frame`](spindrift_core::capture::Capture): taken
+    /// for a frame (a call that finds it taken uses scratch of its own).
+    capture: std::sync::Mutex<capture::CaptureScratch>,
+}
+
+impl Clone for CpuBackend {
+    fn clone(&self) -> Self {
+        Self::new()
+    }
 }
 
 impl CpuBackend {
     /// A backend on rayon's global thread pool.
     pub fn new() -> Self {
-        Self { _priv: () }
+        Self::default()
+    }
+
+    /// Frees the capture stage's scratch (the next capture allocates it again).
+    pub fn release_scratch(&self) {
+        if let Ok(mut s) = self.capture.lock() {
+            *s = capture::CaptureScratch::default();
+        }
     }
 }
 

@@ -310,3 +310,72 @@ fn capture_frame_of_more_layers_than_head_tags_matches_the_chain() {
     // Enough layers hold fluid for the tags to have wrapped while heads were found.
     assert!(nonempty > 256, "{nonempty} layers with fluid");
 }
+
+/// One trait frame on `b`: the layers' depths and velocities, the flags after the last
+/// peel and the peel counts, as bits.
+fn trait_frame(
+    b: &CpuBackend,
+    p: &CaptureParams,
+    pos: &[[f32; 3]],
+    vel: &[[f32; 3]],
+    layers: usize,
+) -> Vec<Vec<u32>> {
+    let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+    let (fp, fv) = (flat(pos), flat(vel));
+    let px = p.dims().len();
+    let mut act = b.host_buffer(vec![1.0; pos.len()]).unwrap();
+    let mut ds: Vec<Vec<f32>> = (0..layers).map(|_| vec![0.0; px]).collect();
+    let mut vs: Vec<Vec<f32>> = (0..layers).map(|_| vec![0.0; 3 * px]).collect();
+    let mut k = vec![0usize; layers];
+    b.capture_frame(p, &fp, &fv, 0.05, &mut act, &mut ds, &mut vs, &mut k)
+        .unwrap();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    let mut out: Vec<Vec<u32>> = ds.iter().chain(&vs).map(|v| bits(v)).collect();
+    out.push(bits(&act));
+    out.push(k.iter().map(|&c| c as u32).collect());
+    out
+}
+
+/// The backend keeps its capture scratch between frames: frames of other sizes and
+/// cameras after one another, after `release_scratch`, and from two threads at once on one
+/// backend (a call that finds the scratch taken uses its own) all give a fresh backend's
+/// bits.
+#[test]
+fn capture_frames_on_a_kept_backend_are_those_of_a_fresh_backend() {
+    let cams = [
+        CaptureParams::new(1.0, 0.7, 0.8, 0.02, 0.02, 0.04).unwrap(),
+        CaptureParams::new(1.0, 0.7, 0.8, 0.012, 0.012, 0.024).unwrap(),
+    ];
+    let frames: Vec<(usize, u32, u32)> = vec![(0, 1, 4000), (1, 2, 9000), (0, 3, 500), (1, 4, 0)];
+    let kept = CpuBackend::new();
+    for (round, &(c, seed, n)) in frames.iter().enumerate() {
+        let (pos, vel) = particles(seed, n);
+        let want = trait_frame(&CpuBackend::new(), &cams[c], &pos, &vel, 3);
+        assert_eq!(
+            trait_frame(&kept, &cams[c], &pos, &vel, 3),
+            want,
+            "frame {round}"
+        );
+        if round == 1 {
+            kept.release_scratch();
+        }
+    }
+    // Two threads, one backend.
+    let (a, b) = (particles(5, 6000), particles(6, 7000));
+    let want_a = trait_frame(&CpuBackend::new(), &cams[0], &a.0, &a.1, 3);
+    let want_b = trait_frame(&CpuBackend::new(), &cams[1], &b.0, &b.1, 3);
+    std::thread::scope(|s| {
+        let ta = s.spawn(|| {
+            (0..4)
+                .map(|_| trait_frame(&kept, &cams[0], &a.0, &a.1, 3))
+                .collect::<Vec<_>>()
+        });
+        let tb = s.spawn(|| {
+            (0..4)
+                .map(|_| trait_frame(&kept, &cams[1], &b.0, &b.1, 3))
+                .collect::<Vec<_>>()
+        });
+        assert!(ta.join().unwrap().iter().all(|f| *f == want_a));
+        assert!(tb.join().unwrap().iter().all(|f| *f == want_b));
+    });
+}

@@ -144,12 +144,27 @@ where
 }
 
 /// The capture on the CPU backend, whatever the enhancer's backend: the particles read in
-/// place, the layer buffers handed over as the frame's host layers.
-pub type CpuCapture = BackendCapture<CpuBackend>;
+/// place, the layer buffers handed over as the frame's host layers, the backend of its own
+/// keeping the capture's cells between frames (`CpuBackend::release_scratch` frees them).
+#[derive(Debug)]
+pub struct CpuCapture {
+    backend: CpuBackend,
+    driver: BackendCapture<CpuBackend>,
+}
 
 impl Default for CpuCapture {
     fn default() -> Self {
-        Self::new(false)
+        Self {
+            backend: CpuBackend::new(),
+            driver: BackendCapture::new(false),
+        }
+    }
+}
+
+impl CpuCapture {
+    /// The backend the capture runs on (its scratch kept between frames).
+    pub fn backend(&self) -> &CpuBackend {
+        &self.backend
     }
 }
 
@@ -163,7 +178,8 @@ impl<B> FrameCapture<B> for CpuCapture {
         layers: usize,
         lambda: f32,
     ) -> Result<(Vec<LayerCapture>, CaptureTimings), Error> {
-        self.run(&CpuBackend::new(), params, pos, vel, layers, lambda)
+        self.driver
+            .run(&self.backend, params, pos, vel, layers, lambda)
     }
 }
 
