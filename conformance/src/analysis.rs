@@ -82,7 +82,7 @@ pub fn analysis_runs() -> Vec<(cases::Sequence, AnalysisParams)> {
 }
 
 /// `analysis`: the y maps of [`Analyzer`] over short synthetic sequences, frame by frame
-/// and layer by layer, against the float64 pipeline of [`r64::Analysis`].
+/// and layer by layer, against the float64 pipeline of [`Analysis`].
 pub fn analysis<B: AnalysisBackend>(b: &B, cpu: Option<&CpuBackend>) -> SuiteResult {
     const STAGE: &str = "analysis";
     let tol = tolerance(STAGE);

@@ -6,6 +6,9 @@
 //! per-frame `Pipeline`, the `Enhancer`, particle and image I/O): argument parsing,
 //! progress and printing, output folders with their clean-up on signals, and the tools
 //! (`analyze`, `filter`, `bench`, `report`, `render`).
+// The arguments' doc comments are the `--help` texts, where `[40]` is the default, not a
+// link (clap prints them as written, so they are not escaped).
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use clap::{Parser, Subcommand};
 

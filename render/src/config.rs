@@ -1,10 +1,10 @@
 //! The `[render]` section of a scene file: `run` renders each frame it writes when
 //! `enabled = true`; `spindrift render --scene` takes the camera from it too.
 //!
-//! Keys: `enabled` [false], `eye`, `target` ([x, y, z]; default: the three-quarter view of
-//! the domain), `fov` (degrees) [40], `width` [1280], `height` [720], `mesh` [false],
-//! `pov` [false], `movie` (`auto`, `mp4`, `gif`, `none`) [auto], `every` (render every
-//! n-th frame) [1], and `[render.look]` with the keys of [`Look`].
+//! Keys: `enabled` \[false\], `eye`, `target` (\[x, y, z\]; default: the three-quarter view of
+//! the domain), `fov` (degrees) \[40\], `width` \[1280\], `height` \[720\], `mesh` \[false\],
+//! `pov` \[false\], `movie` (`auto`, `mp4`, `gif`, `none`) \[auto\], `every` (render every
+//! n-th frame) \[1\], and `[render.look]` with the keys of [`Look`].
 
 use crate::camera::Camera;
 use crate::movie::MovieFormat;

@@ -7,36 +7,36 @@
 //!
 //! Keys (lengths in metres, times in seconds; defaults in brackets):
 //! * `name`, `description` — free text.
-//! * `[domain]` `size` = [Lx, Ly, Lz], `cells` = [nx, ny, nz] (cubic: Lx/nx = Ly/ny =
+//! * `[domain]` `size` = \[Lx, Ly, Lz\], `cells` = \[nx, ny, nz\] (cubic: Lx/nx = Ly/ny =
 //!   Lz/nz within 1e-6 relative), `open` = sides fluid may leave through, from
-//!   `"x-" "x+" "y-" "y+" "z-" "z+"` [none], `gravity` [[0, −9.81, 0]].
-//! * `[time]` `frames`, `fps`, `max_dt` [1/(2·fps)], `cfl` [1].
-//! * `[particles]` `per_cell` (1, 8, 27 or 64) [8], `seed` [1], `jitter` (0..1) [1],
-//!   `diameter` d_p [(6/π·dx³/per_cell)^(1/3), the volume-equivalent sphere: 0.62·dx].
-//! * `[flip]` `blend` (a of eq. 3) [0.95], `preconditioner` (`mic0`, `block-mic0`,
-//!   `jacobi`, `none`) [mic0], `pressure_tol` [1e-6], `max_iterations` [1000],
-//!   `extrapolation_layers` [0 = auto], `separating` [true: walls push, never pull].
-//! * `[column]` `width`, `height`, `depth` [Lz]: the dam-break column against the x = 0
+//!   `"x-" "x+" "y-" "y+" "z-" "z+"` \[none\], `gravity` \[\[0, −9.81, 0\]\].
+//! * `[time]` `frames`, `fps`, `max_dt` \[1/(2·fps)\], `cfl` \[1\].
+//! * `[particles]` `per_cell` (1, 8, 27 or 64) \[8\], `seed` \[1\], `jitter` (0..1) \[1\],
+//!   `diameter` d_p \[(6/π·dx³/per_cell)^(1/3), the volume-equivalent sphere: 0.62·dx\].
+//! * `[flip]` `blend` (a of eq. 3) \[0.95\], `preconditioner` (`mic0`, `block-mic0`,
+//!   `jacobi`, `none`) \[mic0\], `pressure_tol` \[1e-6\], `max_iterations` \[1000\],
+//!   `extrapolation_layers` \[0 = auto\], `separating` \[true: walls push, never pull\].
+//! * `[column]` `width`, `height`, `depth` \[Lz\]: the dam-break column against the x = 0
 //!   wall (a fluid box from the origin).
-//! * `[[fluid]]` `min`, `max`, `velocity` [0].
-//! * `[[emitter]]` `min`, `max`, `velocity`, `start` [0], `end` [for ever].
+//! * `[[fluid]]` `min`, `max`, `velocity` \[0\].
+//! * `[[emitter]]` `min`, `max`, `velocity`, `start` \[0\], `end` \[for ever\].
 //! * `[[solid]]` `type = "box"` with `min`, `max`; `type = "sphere"` with `center`,
-//!   `radius`, `amplitude` [0], `period` [1], `phase` [0] (`c(t) = center +
+//!   `radius`, `amplitude` \[0\], `period` \[1\], `phase` \[0\] (`c(t) = center +
 //!   amplitude·sin(2πt/period + phase)`); `type = "terrain"` with `heights`, rows along z of
 //!   samples along x spanning the floor corner to corner.
-//! * `[capture]` `pixel_size` [dx/3: three pixels per cell, as Table 1], `kernel_radius` in
-//!   d_p [2].
-//! * `[analysis]` `layers` (#D, 1..8) [1], `lambda` (λ in d_p) [3], `v_ref` (m/s)
-//!   [√(g·d_p)], and any analysis parameter by the paper's name (`eps`, `r`, `mu`,
+//! * `[capture]` `pixel_size` \[dx/3: three pixels per cell, as Table 1\], `kernel_radius` in
+//!   d_p \[2\].
+//! * `[analysis]` `layers` (#D, 1..8) \[1\], `lambda` (λ in d_p) \[3\], `v_ref` (m/s)
+//!   \[√(g·d_p)\], and any analysis parameter by the paper's name (`eps`, `r`, `mu`,
 //!   `alpha1`, `alpha2`, `omega1`, `omega2`, `solver`, …: `AnalysisParams::KEYS`).
-//! * `[diffuse]` `enabled` [true].
-//! * `[output]` `ply` [true], `fluid_ply` [true; false: whitewater only], `up` ["y";
-//!   "z" for Blender], `ply_every` [1], `heatmap_every` [30, 0 = never],
-//!   `heatmap_frames` [[]].
-//! * `[render]` `enabled` [false], `eye`, `target`, `fov`, `width`, `height`, `mesh`,
+//! * `[diffuse]` `enabled` \[true\].
+//! * `[output]` `ply` \[true\], `fluid_ply` \[true; false: whitewater only\], `up` \["y";
+//!   "z" for Blender\], `ply_every` \[1\], `heatmap_every` \[30, 0 = never\],
+//!   `heatmap_frames` \[\[\]\].
+//! * `[render]` `enabled` \[false\], `eye`, `target`, `fov`, `width`, `height`, `mesh`,
 //!   `pov`, `movie`, `every`, `[render.look]` (`spindrift_render::config`).
 //!
-//! The stages: [`presets`] (the compiled-in TOML), [`keys`] (`--set` on the raw table,
+//! The stages: [`presets`] (the compiled-in TOML), `keys` (`--set` on the raw table,
 //! `domain.open`, the key checks), `sections` (the serde form of each section, with
 //! [`DiffuseDef`] and [`OutputDef`]) and `validate` (the table to a [`Scene`]).
 
