@@ -1,9 +1,6 @@
 //! Diffuse-particle stages (paper §5.2, §6.4, §6.5; docs/DESIGN.md §4): the particle record every
 //! backend stores, the per-particle math it maps over its pool, the [`Collider`] trait for
 //! solids, and the kernel trait [`ParticleStages`].
-//! (Over 600 lines: the pool record, the per-particle laws and the `ParticleStages` trait
-//! with its implementor notes are the one spec the CPU and WGSL stages follow; the tests are
-//! in `particles/tests.rs`.)
 //!
 //! ## One step of the diffuse system
 //! 1. [`ParticleStages::bin_fluid`] — a uniform-grid spatial hash of the fluid particles

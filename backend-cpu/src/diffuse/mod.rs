@@ -1,8 +1,6 @@
 //! Diffuse materials on the CPU (issue 4; paper §5, §6.4, §6.5; docs/DESIGN.md §4): spray, foam and
 //! bubbles seeded where the analysis criterion `y_All` is high, classified by their fluid
 //! neighbours and advected by the force laws of `spindrift_core::diffuse`.
-//! (Over 600 lines by a few: the system's step, its tags and its solids stay beside the
-//! user docs that show them together.)
 //!
 //! ## For users
 //! ```no_run

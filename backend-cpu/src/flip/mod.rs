@@ -27,20 +27,22 @@
 //! fixed order (see `transfer` and `pressure`), so a seeded run is bit-identical for any
 //! number of rayon threads.
 //!
-//! (Over 600 lines by 30: the solver, its accessors and the one step driver that runs
-//! the stages in order, with their docs. The parts live in their own files: `config`
-//! (inputs, configuration, reports), `boundaries` (fractions, cell types, walls, emitters),
+//! This file holds the solver, its accessors and the one step driver that runs the stages
+//! in order. The parts live in their own files: `config` (inputs, configuration, reports),
+//! `error` ([`FlipError`]), `boundaries` (fractions, cell types, walls, emitters),
 //! `transfer` (p2g/g2p), `pressure`, `motion` (extrapolation, gravity, advection,
-//! collisions), `solids`.)
+//! collisions), `solids`.
 
 mod boundaries;
 mod config;
+mod error;
 mod motion;
 mod pressure;
 mod solids;
 mod transfer;
 
 pub use config::*;
+pub use error::FlipError;
 pub use pressure::{Preconditioner, PressureConfig, PressureReport};
 pub use solids::{HeightField, Solid, SolidsAt};
 
@@ -55,59 +57,16 @@ use spindrift_core::flip::{
 };
 use std::time::Instant;
 
-/// Errors of the FLIP solver.
-#[derive(Clone, Debug, PartialEq)]
-pub enum FlipError {
-    /// A parameter out of its documented range.
-    InvalidParameter {
-        /// What it is.
-        name: &'static str,
-        /// The rejected value.
-        value: f64,
-    },
-    /// The simulation produced a non-finite velocity (it blew up).
-    NonFinite {
-        /// Where it was found.
-        what: &'static str,
-    },
-    /// The CFL step collapsed: at the current step the frame would need more than
-    /// [`MAX_SUBSTEPS`] substeps.
-    TooManySubsteps {
-        /// Substeps the frame would need at the current step.
-        needed: f64,
-        /// The current step (s).
-        dt: f64,
-        /// The fastest particle (m/s).
-        speed: f64,
-    },
-}
-
-impl core::fmt::Display for FlipError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            FlipError::InvalidParameter { name, value } => {
-                write!(f, "FLIP parameter `{name}` = {value} is out of range")
-            }
-            FlipError::NonFinite { what } => write!(f, "FLIP: non-finite {what}"),
-            FlipError::TooManySubsteps { needed, dt, speed } => write!(
-                f,
-                "FLIP: the CFL step fell to {dt:.3e} s (particles at {speed:.3e} m/s): the frame would need {needed:.3e} substeps, more than {MAX_SUBSTEPS}"
-            ),
-        }
-    }
-}
-impl std::error::Error for FlipError {}
-
 struct EmitterState {
     e: Emitter,
     cells: Vec<u32>,
 }
 
-/// The 8 corner offsets of a cell.
 /// The most substeps [`FlipSolver::advance_frame`] takes for one frame before it gives up
 /// with an error (a CFL step that collapsed: a speed no physical flow of the scene reaches).
 pub const MAX_SUBSTEPS: u32 = 1_000;
 
+/// The 8 corner offsets of a cell.
 const CORNERS: [(u32, u32, u32); 8] = [
     (0, 0, 0),
     (1, 0, 0),

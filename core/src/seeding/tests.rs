@@ -1,7 +1,7 @@
 //! Tests of `crate::seeding`.
 
 use super::*;
-use crate::image::EMPTY;
+use crate::image::{Dims, EMPTY};
 
 fn grid(w: u32, h: u32) -> ProjectedGrid {
     ProjectedGrid {
