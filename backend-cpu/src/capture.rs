@@ -43,7 +43,7 @@ use spindrift_core::capture::{
     CaptureParams, FOOTPRINT_SLACK,
 };
 use spindrift_core::EMPTY;
-use velocity::{capture_velocity, VelocityScratch};
+use velocity::capture_velocity;
 
 pub use cells::CaptureScratch;
 use cells::Slot;
@@ -290,7 +290,8 @@ fn capture_layers<'a>(
     t: &mut CaptureTimings,
 ) {
     let last = layers.len().saturating_sub(1);
-    let mut scratch = VelocityScratch::default();
+    // The velocity pass reads the cells and writes its own arrays: taken out for the frame.
+    let mut scratch = core::mem::take(&mut bins.velocity);
     for (l, ((depth, velocity), k)) in layers.zip(peeled.iter_mut()).enumerate() {
         let clock = std::time::Instant::now();
         capture_depth(p, bins, empty, depth);
@@ -306,6 +307,18 @@ fn capture_layers<'a>(
             let clock = std::time::Instant::now();
             *k = peel_cells(p, bins, depth, lambda);
             t.peel += clock.elapsed().as_secs_f64();
+        }
+    }
+    bins.velocity = scratch;
+}
+
+impl CpuBackend {
+    /// Runs `f` on the backend's kept capture scratch, or, where another call holds it, on
+    /// a scratch of this call's own.
+    fn with_capture_scratch<R>(&self, f: impl FnOnce(&mut CaptureScratch) -> R) -> R {
+        match self.capture.try_lock() {
+            Ok(mut kept) => f(&mut kept),
+            Err(_) => f(&mut CaptureScratch::default()),
         }
     }
 }
@@ -336,22 +349,14 @@ impl Capture for CpuBackend {
                 velocities[3 * i + 2],
             ]
         };
-        // Only the active particles are binned: the others take part in nothing.
-        let mut bins = CaptureScratch::default();
-        bins.bin(params, n, pos, |i| active[i] > 0.5);
-        capture_depth(params, &bins, EMPTY, depth);
-        let epoch = bins.next_epoch();
-        let mut scratch = VelocityScratch::default();
-        capture_velocity(
-            params,
-            &bins,
-            epoch,
-            pos,
-            vel,
-            depth,
-            velocity,
-            &mut scratch,
-        );
+        // Only the active particles are binned: the others take part in nothing. One layer
+        // of the frame's loop (no peel after the last).
+        self.with_capture_scratch(|bins| {
+            bins.bin(params, n, pos, |i| active[i] > 0.5);
+            let layer = core::iter::once((&mut depth[..], &mut velocity[..]));
+            let mut t = CaptureTimings::default();
+            capture_layers(params, bins, pos, vel, EMPTY, 0.0, layer, &mut [0], &mut t);
+        });
         Ok(())
     }
 
@@ -415,20 +420,18 @@ impl Capture for CpuBackend {
             bytemuck::cast_slice(&velocities[..3 * n]),
         );
         let (pos, vel) = (|i: usize| p3[i], |i: usize| v3[i]);
-        // Binned once for the frame, the active particles only, into the backend's kept
-        // scratch (or, where another call holds it, a scratch of this call's own).
-        let mut own = CaptureScratch::default();
-        let mut kept = self.capture.try_lock().ok();
-        let bins = kept.as_deref_mut().unwrap_or(&mut own);
-        let flags = &*active;
-        bins.bin(params, n, pos, |i| flags[i] > 0.5);
-        let views = depths
-            .iter_mut()
-            .zip(velocity.iter_mut())
-            .map(|(d, v)| (&mut d[..], &mut v[..]));
-        let mut t = CaptureTimings::default();
-        capture_layers(params, bins, pos, vel, EMPTY, lambda, views, peeled, &mut t);
-        bins.for_each_peeled(|i| active[i] = 0.0);
+        // Binned once for the frame, the active particles only.
+        self.with_capture_scratch(|bins| {
+            let flags = &*active;
+            bins.bin(params, n, pos, |i| flags[i] > 0.5);
+            let views = depths
+                .iter_mut()
+                .zip(velocity.iter_mut())
+                .map(|(d, v)| (&mut d[..], &mut v[..]));
+            let mut t = CaptureTimings::default();
+            capture_layers(params, bins, pos, vel, EMPTY, lambda, views, peeled, &mut t);
+            bins.for_each_peeled(|i| active[i] = 0.0);
+        });
         Ok(())
     }
 }

@@ -27,9 +27,10 @@ use spindrift_core::error::check_len;
 use spindrift_core::{CoreError, Error, ErrorKind};
 
 /// The CPU backend. Cheap to create (nothing is allocated until a stage runs); its one
-/// state is the capture stage's scratch, the cells of the particles, kept and regrown
-/// between frames as the GPU's stages keep their buffers, so that a frame's capture
-/// allocates no fresh pages (each would fault). A clone starts with empty scratch.
+/// state is the capture stage's scratch (the cells of the particles, the velocity pass's
+/// per-pixel arrays), kept and regrown between frames as the GPU's stages keep their
+/// buffers, so that a frame's capture allocates no fresh pages (each would fault). A clone
+/// starts with empty scratch.
 #[derive(Debug, Default)]
 pub struct CpuBackend {
     /// The scratch of [`Capture::capture_frame`](spindrift_core::capture::Capture): taken

@@ -4,6 +4,7 @@
 //! by depth.
 
 use super::column_of;
+use super::velocity::VelocityScratch;
 use crate::bin::{clone_atomics, counting_sort, counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
@@ -43,6 +44,8 @@ pub struct CaptureScratch {
     pub(super) head: Vec<AtomicU8>,
     /// The tag of the current velocity pass (0: none yet).
     epoch: u8,
+    /// The velocity pass's per-pixel arrays (kept with the cells: fresh pages fault).
+    pub(super) velocity: VelocityScratch,
 }
 
 impl Clone for CaptureScratch {
@@ -59,6 +62,7 @@ impl Clone for CaptureScratch {
                 .map(|a| AtomicU8::new(a.load(Relaxed)))
                 .collect(),
             epoch: self.epoch,
+            velocity: self.velocity.clone(),
         }
     }
 }

@@ -81,9 +81,9 @@ fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, 
     }
 }
 
-/// The velocity pass's per-pixel arrays, kept across the layers of a frame (fresh pages
-/// fault one by one).
-#[derive(Debug, Default)]
+/// The velocity pass's per-pixel arrays, kept in [`CaptureScratch`] across layers and
+/// frames (fresh pages fault one by one).
+#[derive(Clone, Debug, Default)]
 pub(super) struct VelocityScratch {
     dmax_rows: Vec<f32>,
     dmax: Vec<f32>,
