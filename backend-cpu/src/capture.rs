@@ -31,9 +31,10 @@
 //! [`peel`] is the peel test over a flat list of particles.
 //!
 //! The cells and their binning are in `capture/cells.rs`, the velocity pass (the heads and
-//! their splat) in `capture/velocity.rs`.
+//! their splat) in `capture/velocity.rs`, the splat's vector lanes in `capture/lanes.rs`.
 
 mod cells;
+mod lanes;
 mod velocity;
 
 use crate::{CpuBackend, CpuError};
@@ -47,6 +48,7 @@ use velocity::capture_velocity;
 
 pub use cells::CaptureScratch;
 use cells::Slot;
+pub use velocity::SplatLanes;
 
 /// One captured layer on the host: world-unit depth (`f32::INFINITY` where no fluid) and
 /// 3 floats of velocity per pixel (0 where no fluid) — what
@@ -297,7 +299,18 @@ fn capture_layers<'a>(
         capture_depth(p, bins, empty, depth);
         let d = clock.elapsed().as_secs_f64();
         let epoch = bins.next_epoch();
-        capture_velocity(p, bins, epoch, &pos, &vel, depth, velocity, &mut scratch);
+        let lanes = bins.lanes;
+        capture_velocity(
+            p,
+            bins,
+            epoch,
+            &pos,
+            &vel,
+            depth,
+            velocity,
+            &mut scratch,
+            lanes,
+        );
         let v = clock.elapsed().as_secs_f64() - d;
         t.depth += d;
         t.velocity += v;

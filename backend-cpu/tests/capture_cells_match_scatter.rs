@@ -1,7 +1,8 @@
 //! The cell capture (`capture_frame`) against the plain splat it replaced, bit for bit:
 //! every active particle splatted into its footprint in (row, index) order for the
 //! velocity, a min over the footprints for the depth. The splat is kept here as the
-//! reference of the summation order, on random, dense, sparse and extreme inputs.
+//! reference of the summation order, on random, dense, sparse and extreme inputs, with
+//! the velocity splat on each of its widths.
 
 use rayon::prelude::*;
 use spindrift_core::capture::{
@@ -10,7 +11,7 @@ use spindrift_core::capture::{
 };
 use spindrift_core::is_fluid;
 use spindrift_core::rng::{uniform, Counter};
-use spindrift_cpu::capture::{capture_frame, CaptureScratch};
+use spindrift_cpu::capture::{capture_frame, CaptureScratch, SplatLanes};
 
 fn draw(seed: u32, i: u32, k: u32) -> f32 {
     uniform(Counter {
@@ -86,7 +87,8 @@ fn splat_layer(
     (depth, acc)
 }
 
-/// Runs `capture_frame` and the splat with the same peeling, and asserts equal bits.
+/// Runs `capture_frame` with the velocity splat on each choice of lanes (eight and four
+/// where the CPU has AVX2) and the splat with the same peeling, and asserts equal bits.
 fn check(
     name: &str,
     p: &CaptureParams,
@@ -95,7 +97,23 @@ fn check(
     layers: usize,
     lambda: f32,
 ) {
+    for lanes in [SplatLanes::Best, SplatLanes::Portable] {
+        let name = format!("{name}, {} lanes", lanes.width());
+        check_lanes(&name, p, pos, vel, layers, lambda, lanes);
+    }
+}
+
+fn check_lanes(
+    name: &str,
+    p: &CaptureParams,
+    pos: &[[f32; 3]],
+    vel: &[[f32; 3]],
+    layers: usize,
+    lambda: f32,
+    lanes: SplatLanes,
+) {
     let mut scratch = CaptureScratch::default();
+    scratch.set_splat_lanes(lanes);
     let mut active = Vec::new();
     let (caps, _) = capture_frame(p, pos, vel, layers, lambda, &mut scratch, &mut active);
     let mut flags = vec![true; pos.len()];

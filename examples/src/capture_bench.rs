@@ -10,7 +10,7 @@
 
 use crate::bench::median;
 use anyhow::{bail, Result};
-use spindrift_cpu::capture::{capture_frame, CaptureScratch};
+use spindrift_cpu::capture::{capture_frame, CaptureScratch, SplatLanes};
 use spindrift_cpu::flip::FlipSolver;
 use spindrift_pipeline::scene;
 use std::time::Instant;
@@ -34,6 +34,19 @@ pub struct CaptureArgs {
     /// Scene overrides `section.key=VALUE`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// The lanes of the velocity splat: `best` (eight AVX2 lanes where the CPU has them)
+    /// or `portable` (four on every CPU); the output is the same bits.
+    #[arg(long, value_enum, default_value_t = Lanes::Best)]
+    pub lanes: Lanes,
+}
+
+/// `--lanes` of `bench capture`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lanes {
+    /// Eight lanes where the CPU has AVX2, four otherwise.
+    Best,
+    /// Four lanes on every CPU.
+    Portable,
 }
 
 /// FNV-1a over 32-bit words.
@@ -78,6 +91,11 @@ pub fn main(a: &CaptureArgs) -> Result<()> {
     let (pos, vel) = (&pos[..], &vel[..]);
     let (p, layers, lambda) = (&s.capture, s.layers, s.scales.lambda);
     let mut scratch = CaptureScratch::default();
+    let lanes = match a.lanes {
+        Lanes::Best => SplatLanes::Best,
+        Lanes::Portable => SplatLanes::Portable,
+    };
+    scratch.set_splat_lanes(lanes);
     let mut active = Vec::new();
     let mut runs = Vec::with_capacity(a.repeat as usize);
     let mut hash = None;
@@ -100,11 +118,12 @@ pub fn main(a: &CaptureArgs) -> Result<()> {
         median(runs.iter().map(f).collect())
     };
     println!(
-        "capture of {what}: {} particles, {}×{} pixels, #D = {layers}; {} runs",
+        "capture of {what}: {} particles, {}×{} pixels, #D = {layers}; {} runs; velocity splat on {} lanes",
         pos.len(),
         p.width,
         p.height,
         a.repeat,
+        lanes.width(),
     );
     println!(
         "median {:.2} ms = bin {:.2} + depth {:.2} + velocity {:.2} + peel {:.2} (+ the rest)",

@@ -163,12 +163,16 @@ fn interactive_reports_the_small_dam_break_and_its_fps() {
 
 #[test]
 fn capture_bench_times_one_frame_and_hashes_its_outputs() {
-    let run = |layers: &str| {
+    let run_on = |layers: &str, lanes: &str| {
         let set = format!("analysis.layers={layers}");
         let out = ok(&[
             "bench", "capture", "--frames", "3", "--repeat", "2", "--set", SMALL, "--set", &set,
+            "--lanes", lanes,
         ]);
         assert!(out.contains(&format!("#D = {layers}")), "{out}");
+        if lanes == "portable" {
+            assert!(out.contains("velocity splat on 4 lanes"), "{out}");
+        }
         let hash = out
             .lines()
             .find_map(|l| l.strip_prefix("output hash "))
@@ -182,11 +186,15 @@ fn capture_bench_times_one_frame_and_hashes_its_outputs() {
         assert!(ms.is_finite() && ms > 0.0, "{last}");
         hash
     };
-    // The same frame gives the same bits in another process; another #D other layers.
+    let run = |layers: &str| run_on(layers, "best");
+    // The same frame gives the same bits in another process, and with the splat on four
+    // lanes (eight where the CPU has AVX2); another #D other layers.
     let four = run("4");
     assert_eq!(four, run("4"));
+    assert_eq!(four, run_on("4", "portable"));
     assert_ne!(four, run("1"));
     fails(&["bench", "capture", "--repeat", "0"]);
+    fails(&["bench", "capture", "--lanes", "sixteen"]);
     // `run`'s fluid PLY of that frame (numbered from 0) has its bits.
     let t = tempfile::tempdir().unwrap();
     let dir = t.path().join("run");

@@ -4,7 +4,7 @@
 //! by depth.
 
 use super::column_of;
-use super::velocity::VelocityScratch;
+use super::velocity::{SplatLanes, VelocityScratch};
 use crate::bin::{clone_atomics, counting_sort, counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
@@ -46,6 +46,8 @@ pub struct CaptureScratch {
     epoch: u8,
     /// The velocity pass's per-pixel arrays (kept with the cells: fresh pages fault).
     pub(super) velocity: VelocityScratch,
+    /// The lanes the velocity splat runs on.
+    pub(super) lanes: SplatLanes,
 }
 
 impl Clone for CaptureScratch {
@@ -63,6 +65,7 @@ impl Clone for CaptureScratch {
                 .collect(),
             epoch: self.epoch,
             velocity: self.velocity.clone(),
+            lanes: self.lanes,
         }
     }
 }
@@ -112,6 +115,13 @@ fn sort_cell(cell: &mut [Slot], keys: &mut [u32]) {
 }
 
 impl CaptureScratch {
+    /// Runs the velocity splat on these lanes from now on ([`SplatLanes::Best`] unless
+    /// set). Every choice gives the same bits; [`SplatLanes::Portable`] is there to
+    /// check that, and to time one against the other.
+    pub fn set_splat_lanes(&mut self, lanes: SplatLanes) {
+        self.lanes = lanes;
+    }
+
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
     /// depth; all of them active. The rows come from the shared stable counting sort (in
     /// parallel over chunks of the index range; the others go to one bucket past the last

@@ -1,83 +1,101 @@
 //! The velocity pass of the CPU capture (see the parent module's docs, "Velocity"): the
 //! cells' heads, each row of them in particle order, splatted by bands of pixel rows, a
-//! head's terms into blocks of four pixels at once (vector lanes, the scalar bits).
+//! head's terms into a block of pixels at once: vector lanes, four (a row of four pixels)
+//! or, where the CPU has AVX2, eight (two rows of four), with the scalar bits either way
+//! ([`SplatLanes`]).
 
+use super::lanes::Lanes;
+#[cfg(target_arch = "x86_64")]
+use super::lanes::F8;
 use super::{column_of, reach_cells, CaptureScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
 use std::sync::atomic::Ordering::Relaxed;
-use wide::{f32x4 as fvec, CmpGt, CmpLt};
 
-/// Pixel rows per band of the velocity splat (a band writes its rows only).
+/// Pixel rows per band of the velocity splat (a band writes its rows only; a multiple of
+/// a block's rows).
 const SPLAT_BAND: usize = 4;
 
-/// Pixels of a row a head's terms are computed for at once: the lanes of one vector
-/// (`wide::f32x4`, SSE2 on every x86-64, as the neighbour loops of [`crate::bin`]).
-const LANES: usize = 4;
+/// Pixel columns of a block (its rows: the lanes over `COLS`).
+const COLS: usize = 4;
 
-/// Four pixels of a band row: their surface points' y (NaN: no fluid) and sums
+/// A block of pixels of a band, `COLS` columns by `V::LANES / COLS` rows (lane `l` is row
+/// `l / COLS`, column `l % COLS`): their surface points' y (NaN: no fluid) and sums
 /// (`Σ W·v` per component, `Σ W`), together so that one head's terms touch one block.
 #[derive(Clone, Copy)]
-struct Block {
-    y: fvec,
-    v: [fvec; 3],
-    w: fvec,
+struct Block<V> {
+    y: V,
+    v: [V; 3],
+    w: V,
 }
 
-impl Block {
-    const EMPTY: Self = Self {
-        y: fvec::new([f32::NAN; LANES]),
-        v: [fvec::ZERO; 3],
-        w: fvec::ZERO,
-    };
+impl<V: Lanes> Block<V> {
+    fn empty() -> Self {
+        Self {
+            y: V::splat(f32::NAN),
+            v: [V::splat(0.0); 3],
+            w: V::splat(0.0),
+        }
+    }
 
-    /// Adds a head's terms into the four pixels: surface points `(px, y, ·)`, the row's
-    /// `dz²` given. Lane by lane the same operations as `velocity_weight(distance2(..))`
-    /// and the sums' `+=` (no fused multiply-add), so the vector form has the scalar
-    /// one's bits. `FINITE`: every component of the velocity is finite.
+    /// Adds a head's terms into the block's pixels: surface points `(px, y, ·)`, each
+    /// lane's `dz²` given (+∞: the lane's row takes no terms). Lane by lane the same
+    /// operations as `velocity_weight(distance2(..))` and the sums' `+=`.
     #[inline(always)]
-    fn splat<const FINITE: bool>(&mut self, px: fvec, hd: &Lanes, dz2: fvec, hh: fvec) {
+    fn splat<const FINITE: bool>(&mut self, px: V, hd: &Head<V>, dz2: V, hh: V) {
         let dx = hd.x - px;
         let dy = hd.y - self.y;
         let d2 = (dx * dx + dy * dy) + dz2;
-        let q = fvec::ONE - d2 / hh;
+        let q = V::splat(1.0) - d2 / hh;
         let t = q * q * q;
         if FINITE {
             // The weight itself masked (0 where `q ≤ 0`, i.e. no weight, and NaN, i.e. no
             // fluid): `a + 0·v` is `a`, as `0·v` is ±0 for a finite `v` and a sum that
             // starts at +0 is never −0 (x + y = −0 only when both are −0); a weight that
             // underflows to 0 adds nothing either.
-            let wm = t & q.cmp_gt(fvec::ZERO);
-            self.v[0] += wm * hd.v[0];
-            self.v[1] += wm * hd.v[1];
-            self.v[2] += wm * hd.v[2];
-            self.w += wm;
+            let wm = V::where_positive(q, t);
+            for (a, c) in self.v.iter_mut().zip(hd.v) {
+                *a = *a + wm * c;
+            }
+            self.w = self.w + wm;
         } else {
             // As `d2 < h²`, then `velocity_weight > 0` (NaN fails both). 0·∞ is NaN: the
             // lanes without weight keep their sums by selection.
-            let hit = d2.cmp_lt(hh) & t.cmp_gt(fvec::ZERO);
             for (a, c) in self.v.iter_mut().zip(hd.v) {
-                *a = hit.blend(*a + t * c, *a);
+                *a = V::add_hit(*a, t * c, d2, hh, t);
             }
-            self.w = hit.blend(self.w + t, self.w);
+            self.w = V::add_hit(self.w, t, d2, hh, t);
         }
     }
 }
 
 /// A head's centre x and y and velocity in every lane.
-struct Lanes {
-    x: fvec,
-    y: fvec,
-    v: [fvec; 3],
+struct Head<V> {
+    x: V,
+    y: V,
+    v: [V; 3],
 }
 
-/// Adds a head's terms into a row's blocks `line` (pixel centres `spx`).
-#[inline(always)]
-fn splat_line<const FINITE: bool>(line: &mut [Block], spx: &[fvec], hd: &Lanes, dz2: f32, hh: f32) {
-    let (dz2, hh) = (fvec::splat(dz2), fvec::splat(hh));
-    for (blk, &px) in line.iter_mut().zip(spx) {
-        blk.splat::<FINITE>(px, hd, dz2, hh);
+/// Which lanes the velocity splat runs on; every choice gives the same bits.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SplatLanes {
+    /// Eight lanes (blocks of two rows of four pixels, AVX2) where the CPU has the x86-64
+    /// v3 features (AVX2, FMA, BMI; FMA is never formed), four otherwise.
+    #[default]
+    Best,
+    /// Four lanes (blocks of one row of four pixels, SSE2 or NEON) on every CPU.
+    Portable,
+}
+
+impl SplatLanes {
+    /// The lanes this choice runs on, on this CPU: 8 or 4.
+    pub fn width(self) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if self == Self::Best && pulp::x86::V3::is_available() {
+            return 8;
+        }
+        4
     }
 }
 
@@ -110,6 +128,7 @@ pub(super) fn capture_velocity(
     depth: &[f32],
     velocity: &mut [f32],
     scratch: &mut VelocityScratch,
+    lanes: SplatLanes,
 ) {
     let (w, hgt) = (p.width as usize, p.height as usize);
     let (cam, h) = (p.camera_y, p.kernel_radius);
@@ -196,96 +215,196 @@ pub(super) fn capture_velocity(
             out
         })
         .collect();
-    // Rows of blocks of LANES pixels, one more than the image's (no fluid there).
-    let bw = w / LANES + 1;
-    let spx: Vec<fvec> = (0..bw)
-        .map(|b| {
-            fvec::new(core::array::from_fn(|i| {
-                p.pixel_centre((b * LANES + i) as u32, 0).0
-            }))
-        })
-        .collect();
-    velocity
-        .par_chunks_mut(3 * w * SPLAT_BAND)
-        .enumerate()
-        .for_each(|(band, out)| {
-            let z_lo = band * SPLAT_BAND;
-            let z_hi = (z_lo + SPLAT_BAND).min(hgt);
-            let rows = z_hi - z_lo;
-            // The band's blocks with their surface points' y; z per row, x per column
-            // (`spx`).
-            let mut blocks = vec![Block::EMPTY; rows * bw];
-            let mut spz = vec![0.0f32; rows];
-            for z in z_lo..z_hi {
-                spz[z - z_lo] = p.pixel_centre(0, z as u32).1;
-                for x in 0..w {
-                    let d = depth[z * w + x];
-                    if is_fluid(d) {
-                        let (px, pz) = p.pixel_centre(x as u32, z as u32);
-                        let b = &mut blocks[(z - z_lo) * bw + x / LANES];
-                        b.y.as_array_mut()[x % LANES] = surface_point(cam, px, pz, d)[1];
-                    }
+    let band = Band {
+        p,
+        reach: &reach,
+        heads: &heads,
+        k,
+        hh,
+        pos: &pos,
+        vel: &vel,
+        depth,
+    };
+    let bands = velocity.par_chunks_mut(3 * w * SPLAT_BAND).enumerate();
+    #[cfg(target_arch = "x86_64")]
+    if lanes == SplatLanes::Best {
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            // Each band's whole splat inlined into a function compiled with the v3
+            // features (the closures rayon calls are compiled without them).
+            let spx = band.columns::<F8>();
+            bands.for_each(|(b, out)| {
+                let job = BandJob {
+                    band: &band,
+                    b,
+                    spx: &spx,
+                    out,
+                };
+                pulp::Simd::vectorize(v3, job)
+            });
+            return;
+        }
+    }
+    let _ = lanes;
+    let spx = band.columns::<wide::f32x4>();
+    bands.for_each(|(b, out)| band.splat_band(b, &spx, out));
+}
+
+/// One band's splat on eight lanes, for [`pulp::Simd::vectorize`].
+#[cfg(target_arch = "x86_64")]
+struct BandJob<'a, 'b, P, Q> {
+    band: &'a Band<'b, P, Q>,
+    b: usize,
+    spx: &'a [F8],
+    out: &'a mut [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<P, Q> pulp::WithSimd for BandJob<'_, '_, P, Q>
+where
+    P: Fn(usize) -> [f32; 3] + Sync,
+    Q: Fn(usize) -> [f32; 3] + Sync,
+{
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) {
+        self.band.splat_band(self.b, self.spx, self.out)
+    }
+}
+
+/// The splat's inputs, shared by the bands.
+struct Band<'a, P, Q> {
+    p: &'a CaptureParams,
+    /// Per row offset, the column offsets in reach.
+    reach: &'a [usize],
+    heads: &'a [Vec<(u32, u32)>],
+    k: usize,
+    hh: f32,
+    pos: &'a P,
+    vel: &'a Q,
+    depth: &'a [f32],
+}
+
+impl<P, Q> Band<'_, P, Q>
+where
+    P: Fn(usize) -> [f32; 3] + Sync,
+    Q: Fn(usize) -> [f32; 3] + Sync,
+{
+    /// The pixel centres' x of a row of blocks, one block more than the image's columns
+    /// need (no fluid there).
+    fn columns<V: Lanes>(&self) -> Vec<V> {
+        let bw = self.p.width as usize / COLS + 1;
+        (0..bw)
+            .map(|b| V::from_fn(|l| self.p.pixel_centre((b * COLS + l % COLS) as u32, 0).0))
+            .collect()
+    }
+
+    /// One band: its blocks' surface points, then the terms of every head row that reaches
+    /// it, top to bottom (in a row, particle order), then the means.
+    #[inline(always)]
+    fn splat_band<V: Lanes>(&self, band: usize, spx: &[V], out: &mut [f32]) {
+        let p = self.p;
+        let (w, hgt) = (p.width as usize, p.height as usize);
+        let (cam, k, hh) = (p.camera_y, self.k, self.hh);
+        let rpb = V::LANES / COLS;
+        const { assert!(V::LANES <= 2 * COLS && SPLAT_BAND.is_multiple_of(2)) };
+        let bw = spx.len();
+        let z_lo = band * SPLAT_BAND;
+        let z_hi = (z_lo + SPLAT_BAND).min(hgt);
+        // The band's blocks, a row of them per `rpb` pixel rows; the block and lane of a
+        // pixel.
+        let mut blocks = vec![Block::<V>::empty(); (z_hi - z_lo).div_ceil(rpb) * bw];
+        let at = |z: usize, x: usize| {
+            let r = z - z_lo;
+            ((r / rpb) * bw + x / COLS, (r % rpb) * COLS + x % COLS)
+        };
+        let mut spz = [0.0f32; SPLAT_BAND];
+        for z in z_lo..z_hi {
+            spz[z - z_lo] = p.pixel_centre(0, z as u32).1;
+            for x in 0..w {
+                let d = self.depth[z * w + x];
+                if is_fluid(d) {
+                    let (px, pz) = p.pixel_centre(x as u32, z as u32);
+                    let (b, l) = at(z, x);
+                    *blocks[b].y.lane_mut(l) = surface_point(cam, px, pz, d)[1];
                 }
             }
-            // Rows of heads top to bottom; in a row, particle order.
-            for (cz, row) in heads
-                .iter()
-                .enumerate()
-                .take((z_hi - 1 + k).min(hgt - 1) + 1)
-                .skip(z_lo.saturating_sub(k))
-            {
-                let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
-                for &(i, cx) in row {
-                    let (c3, v) = (pos(i as usize), vel(i as usize));
-                    let cx = cx as usize;
-                    let finite = v.iter().all(|c| c.is_finite());
-                    let lanes = Lanes {
-                        x: fvec::splat(c3[0]),
-                        y: fvec::splat(c3[1]),
-                        v: v.map(fvec::splat),
-                    };
-                    for z in r0..=r1 {
-                        let e = reach[z.abs_diff(cz)];
-                        if e == 0 {
-                            continue;
+        }
+        let hhv = V::splat(hh);
+        for (cz, row) in self
+            .heads
+            .iter()
+            .enumerate()
+            .take((z_hi - 1 + k).min(hgt - 1) + 1)
+            .skip(z_lo.saturating_sub(k))
+        {
+            let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
+            for &(i, cx) in row {
+                let (c3, v) = ((self.pos)(i as usize), (self.vel)(i as usize));
+                let cx = cx as usize;
+                let finite = v.iter().all(|c| c.is_finite());
+                let hd = Head {
+                    x: V::splat(c3[0]),
+                    y: V::splat(c3[1]),
+                    v: v.map(V::splat),
+                };
+                for s in (r0 - z_lo) / rpb..=(r1 - z_lo) / rpb {
+                    // The rows of this row of blocks that take terms: in reach of the head's
+                    // row, and near. The squared distance is (dx² + dy²) + dz², rounded at
+                    // each step: at least dz² rounded (rounding is monotone), so a row
+                    // with dz² ≥ h² has no weight, exactly; its lanes get dz² = +∞ (no
+                    // weight either: q = −∞), as do the rows out of reach.
+                    let row = |r: usize| {
+                        let z = z_lo + s * rpb + r;
+                        if z < r0 || z > r1 {
+                            return (0, f32::INFINITY);
                         }
-                        // The squared distance is (dx² + dy²) + dz², rounded at each step:
-                        // at least dz² rounded (rounding is monotone), so a row with
-                        // dz² ≥ h² has no weight, exactly.
+                        let ez = self.reach[z.abs_diff(cz)];
                         let dz = c3[2] - spz[z - z_lo];
-                        let dz2 = dz * dz;
+                        let d = dz * dz;
                         // (NaN is not near.)
-                        let near = dz2 < hh;
-                        if !near {
-                            continue;
-                        }
-                        // The blocks of columns cx ± (e − 1). Their other lanes may take
-                        // terms too: a lane's test is exact, and a pixel in reach of no
-                        // head's cell has no weight from any particle.
-                        let (b0, b1) = ((cx.saturating_sub(e - 1)) / LANES, (cx + e - 1) / LANES);
-                        let b1 = b1.min(bw - 1);
-                        let line = &mut blocks[(z - z_lo) * bw..][b0..=b1];
-                        if finite {
-                            splat_line::<true>(line, &spx[b0..=b1], &lanes, dz2, hh);
+                        if ez > 0 && d < hh {
+                            (ez, d)
                         } else {
-                            splat_line::<false>(line, &spx[b0..=b1], &lanes, dz2, hh);
+                            (0, f32::INFINITY)
                         }
+                    };
+                    let (e0, d0) = row(0);
+                    let (e1, d1) = if rpb > 1 { row(1) } else { (0, f32::INFINITY) };
+                    let e = e0.max(e1);
+                    if e == 0 {
+                        continue;
                     }
-                }
-            }
-            for z in 0..rows {
-                for x in 0..w {
-                    let (b, i) = (&blocks[z * bw + x / LANES], x % LANES);
-                    let o = z * w + x;
-                    let (s, a) = (b.w.as_array_ref()[i], &mut out[3 * o..3 * o + 3]);
-                    let v = b.v.map(|c| c.as_array_ref()[i]);
-                    if s > 0.0 {
-                        let inv = 1.0 / s;
-                        a.copy_from_slice(&v.map(|c| c * inv));
+                    // Built from the rows' values in registers (a vector load of lanes
+                    // stored one by one would stall on the store forwarding).
+                    let dz2 = V::from_fn(|l| if l < COLS { d0 } else { d1 });
+                    // The blocks of columns cx ± (e − 1). Their other lanes may take terms
+                    // too: a lane's test is exact, and a pixel in reach of no head's cell
+                    // has no weight from any particle.
+                    let (b0, b1) = ((cx.saturating_sub(e - 1)) / COLS, (cx + e - 1) / COLS);
+                    let b1 = b1.min(bw - 1);
+                    let line = blocks[s * bw..][b0..=b1].iter_mut().zip(&spx[b0..=b1]);
+                    if finite {
+                        line.for_each(|(blk, &px)| blk.splat::<true>(px, &hd, dz2, hhv));
                     } else {
-                        a.copy_from_slice(&v);
+                        line.for_each(|(blk, &px)| blk.splat::<false>(px, &hd, dz2, hhv));
                     }
                 }
             }
-        });
+        }
+        for z in z_lo..z_hi {
+            for x in 0..w {
+                let (b, l) = at(z, x);
+                let blk = &blocks[b];
+                let o = (z - z_lo) * w + x;
+                let (s, a) = (blk.w.lane(l), &mut out[3 * o..3 * o + 3]);
+                let v = blk.v.map(|c| c.lane(l));
+                if s > 0.0 {
+                    let inv = 1.0 / s;
+                    a.copy_from_slice(&v.map(|c| c * inv));
+                } else {
+                    a.copy_from_slice(&v);
+                }
+            }
+        }
+    }
 }
