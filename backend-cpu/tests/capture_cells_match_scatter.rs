@@ -99,15 +99,13 @@ fn check(
 ) {
     for lanes in [SplatLanes::Best, SplatLanes::Portable] {
         let name = format!("{name}, {} lanes", lanes.width());
-        check_lanes(&name, p, pos, vel, layers, lambda, lanes);
+        check_lanes(&name, (p, pos, vel), layers, lambda, lanes);
     }
 }
 
 fn check_lanes(
     name: &str,
-    p: &CaptureParams,
-    pos: &[[f32; 3]],
-    vel: &[[f32; 3]],
+    (p, pos, vel): (&CaptureParams, &[[f32; 3]], &[[f32; 3]]),
     layers: usize,
     lambda: f32,
     lanes: SplatLanes,
