@@ -233,20 +233,33 @@ pub(super) fn capture_velocity(
             // features (the closures rayon calls are compiled without them).
             let spx = band.columns::<F8>();
             bands.for_each(|(b, out)| {
-                let job = BandJob {
-                    band: &band,
-                    b,
-                    spx: &spx,
-                    out,
-                };
-                pulp::Simd::vectorize(v3, job)
+                BLOCKS8.with_borrow_mut(|blocks| {
+                    let job = BandJob {
+                        band: &band,
+                        b,
+                        spx: &spx,
+                        blocks,
+                        out,
+                    };
+                    pulp::Simd::vectorize(v3, job)
+                })
             });
             return;
         }
     }
     let _ = lanes;
     let spx = band.columns::<wide::f32x4>();
-    bands.for_each(|(b, out)| band.splat_band(b, &spx, out));
+    bands.for_each_init(Vec::new, |blocks, (b, out)| {
+        band.splat_band(b, &spx, blocks, out)
+    });
+}
+
+#[cfg(target_arch = "x86_64")]
+thread_local! {
+    /// A band's blocks of eight lanes, kept by each thread (a row of the image's blocks,
+    /// 23 KB at 288 pixels): allocated anew for every band, these 32-byte aligned blocks
+    /// fragmented the heap (the main job's peak RSS 96 → 98 MB).
+    static BLOCKS8: std::cell::RefCell<Vec<Block<F8>>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// One band's splat on eight lanes, for [`pulp::Simd::vectorize`].
@@ -255,6 +268,7 @@ struct BandJob<'a, 'b, P, Q> {
     band: &'a Band<'b, P, Q>,
     b: usize,
     spx: &'a [F8],
+    blocks: &'a mut Vec<Block<F8>>,
     out: &'a mut [f32],
 }
 
@@ -267,7 +281,8 @@ where
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) {
-        self.band.splat_band(self.b, self.spx, self.out)
+        self.band
+            .splat_band(self.b, self.spx, self.blocks, self.out)
     }
 }
 
@@ -301,7 +316,13 @@ where
     /// One band: its blocks' surface points, then the terms of every head row that reaches
     /// it, top to bottom (in a row, particle order), then the means.
     #[inline(always)]
-    fn splat_band<V: Lanes>(&self, band: usize, spx: &[V], out: &mut [f32]) {
+    fn splat_band<V: Lanes>(
+        &self,
+        band: usize,
+        spx: &[V],
+        blocks: &mut Vec<Block<V>>,
+        out: &mut [f32],
+    ) {
         let p = self.p;
         let (w, hgt) = (p.width as usize, p.height as usize);
         let (cam, k, hh) = (p.camera_y, self.k, self.hh);
@@ -312,7 +333,8 @@ where
         let z_hi = (z_lo + SPLAT_BAND).min(hgt);
         // The band's blocks, a row of them per `rpb` pixel rows; the block and lane of a
         // pixel.
-        let mut blocks = vec![Block::<V>::empty(); (z_hi - z_lo).div_ceil(rpb) * bw];
+        blocks.clear();
+        blocks.resize((z_hi - z_lo).div_ceil(rpb) * bw, Block::empty());
         let at = |z: usize, x: usize| {
             let r = z - z_lo;
             ((r / rpb) * bw + x / COLS, (r % rpb) * COLS + x % COLS)
