@@ -9,10 +9,13 @@
 //! peeling moves the peeled ones in front of `live`, keeping the tail sorted.
 //!
 //! ## Depth (a min-reduction, exact in any order)
-//! Each pixel visits the cells within `⌊½ + r/s + slack⌋` of its own and, in each, the
-//! particles from the top down, applying [`sphere_depth`]. A sphere's depth at any pixel is
-//! at least `g − √(r·r)` (in floating point too: `√(r² − ρ²) ≤ √(r²)`), so a cell's scan
-//! stops at the first particle with `g − √(r·r) ≥` the pixel's best depth so far.
+//! Each block of four pixels of a row visits the cells within `⌊½ + r/s + slack⌋` of any of
+//! them and, in each, the particles from the top down, applying
+//! [`sphere_depth`](spindrift_core::capture::sphere_depth) in all four lanes at once (a
+//! particle out of a pixel's reach misses its centre). A sphere's depth at any pixel is at
+//! least `g − √(r·r)` (in floating point too: `√(r² − ρ²) ≤ √(r²)`), so a cell's scan stops
+//! at the first particle with `g − √(r·r) ≥` the best depth so far of every pixel of the
+//! block it reaches (`capture/depth.rs`).
 //!
 //! ## Velocity (`Σ W·v / Σ W`, summed in row order, then particle index)
 //! A particle more than `h` below every surface point within the kernel's reach of its
@@ -34,14 +37,16 @@
 //! their splat) in `capture/velocity.rs`, the splat's vector lanes in `capture/lanes.rs`.
 
 mod cells;
+mod depth;
 mod lanes;
 mod velocity;
 
 use crate::{CpuBackend, CpuError};
+use depth::capture_depth;
 use rayon::prelude::*;
 use spindrift_core::capture::{
-    check_capture_buffers, check_frame_buffers, particle_depth, peel_test, sphere_depth, Capture,
-    CaptureParams, FOOTPRINT_SLACK,
+    check_capture_buffers, check_frame_buffers, particle_depth, peel_test, Capture, CaptureParams,
+    FOOTPRINT_SLACK,
 };
 use spindrift_core::EMPTY;
 use velocity::capture_velocity;
@@ -86,45 +91,6 @@ fn column_of(p: &CaptureParams, x: f32) -> u32 {
 #[inline]
 fn reach_cells(p: &CaptureParams, reach: f32) -> usize {
     (0.5 + reach / p.pixel_size + FOOTPRINT_SLACK).floor() as usize
-}
-
-/// Depth pass: `depth` gets the minimum sphere depth of the active particles, `empty` where
-/// no sphere covers the pixel centre.
-fn capture_depth(p: &CaptureParams, bins: &CaptureScratch, empty: f32, depth: &mut [f32]) {
-    let (w, hgt) = (p.width as usize, p.height as usize);
-    let k = reach_cells(p, p.radius);
-    let (cam, r) = (p.camera_y, p.radius);
-    let rs = (r * r).sqrt();
-    depth.par_chunks_mut(w).enumerate().for_each(|(z, row)| {
-        let (z0, z1) = (z.saturating_sub(k), (z + k).min(hgt - 1));
-        for (x, out) in row.iter_mut().enumerate() {
-            let (x0, x1) = (x.saturating_sub(k), (x + k).min(w - 1));
-            let (px, pz) = p.pixel_centre(x as u32, z as u32);
-            let mut best = empty;
-            let mut scan = |c: usize| {
-                for s in bins.active(c) {
-                    if s.g(cam) - rs >= best {
-                        break;
-                    }
-                    if let Some(d) = sphere_depth(cam, px, pz, s.pos, r) {
-                        if d < best {
-                            best = d;
-                        }
-                    }
-                }
-            };
-            // The own cell first: it usually holds the answer, which ends the others early.
-            scan(z * w + x);
-            for cz in z0..=z1 {
-                for cx in x0..=x1 {
-                    if (cx, cz) != (x, z) {
-                        scan(cz * w + cx);
-                    }
-                }
-            }
-            *out = best;
-        }
-    });
 }
 
 /// Peels the binned particles against the layer `depth`: in each cell the peeled particles

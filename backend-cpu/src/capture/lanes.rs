@@ -1,4 +1,4 @@
-//! The vector lanes of the velocity splat (see `capture/velocity.rs`): four as
+//! The vector lanes of the capture's depth and velocity passes: four as
 //! `wide::f32x4`, eight as a plain array whose lane-by-lane operations the compiler turns
 //! into AVX instructions inside `pulp::x86::V3::vectorize` (x86-64 only). Every operation is the scalar
 //! IEEE operation lane by lane, so every width has the scalar bits.
@@ -19,6 +19,10 @@ pub(super) trait Lanes:
     fn where_positive(q: Self, t: Self) -> Self;
     /// `a + t·c` where `d2 < hh` and `t > 0`, `a` elsewhere (NaN fails both tests).
     fn add_hit(a: Self, tc: Self, d2: Self, hh: Self, t: Self) -> Self;
+    /// The correctly rounded square root (as `libm::sqrtf`).
+    fn sqrt(self) -> Self;
+    /// `d` where `rho2 ≤ r2` and `d < best`, `best` elsewhere (NaN fails both tests).
+    fn nearer(best: Self, d: Self, rho2: Self, r2: Self) -> Self;
 }
 
 /// Four lanes: `wide::f32x4`, SSE2 on every x86-64 (as the neighbour loops of
@@ -50,6 +54,15 @@ impl Lanes for wide::f32x4 {
     fn add_hit(a: Self, tc: Self, d2: Self, hh: Self, t: Self) -> Self {
         use wide::{CmpGt, CmpLt};
         (d2.cmp_lt(hh) & t.cmp_gt(Self::ZERO)).blend(a + tc, a)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        wide::f32x4::sqrt(self)
+    }
+    #[inline(always)]
+    fn nearer(best: Self, d: Self, rho2: Self, r2: Self) -> Self {
+        use wide::{CmpLe, CmpLt};
+        (rho2.cmp_le(r2) & d.cmp_lt(best)).blend(d, best)
     }
 }
 
@@ -120,6 +133,20 @@ mod eight {
                     a.0[l] + tc.0[l]
                 } else {
                     a.0[l]
+                }
+            }))
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Self(self.0.map(f32::sqrt))
+        }
+        #[inline(always)]
+        fn nearer(best: Self, d: Self, rho2: Self, r2: Self) -> Self {
+            Self(core::array::from_fn(|l| {
+                if rho2.0[l] <= r2.0[l] && d.0[l] < best.0[l] {
+                    d.0[l]
+                } else {
+                    best.0[l]
                 }
             }))
         }
