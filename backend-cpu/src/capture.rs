@@ -21,8 +21,9 @@
 //! A particle more than `h` below every surface point within the kernel's reach of its
 //! cell has weight 0 everywhere; in a cell sorted by `g` those form the tail, so only the
 //! heads of the cells take part (the cut is at the deepest surface in reach, with the
-//! rounding margin). Each row's heads are tagged, then picked in particle order from the
-//! row's list of its particles in index order; each band of pixel
+//! rounding margin). Each row's heads are tagged at their places in the row's list of its
+//! particles in index order (a cell entry holds its place there), then picked by reading
+//! that list in order; each band of pixel
 //! rows then splats the rows of heads that reach it, top to bottom, into its pixels with
 //! [`velocity_weight`](spindrift_core::capture::velocity_weight): every pixel sums the same terms in the same order as a splat of
 //! all active particles in (row, index) order would, without a sort per pixel.

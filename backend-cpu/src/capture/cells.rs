@@ -8,15 +8,16 @@ use super::velocity::{SplatLanes, VelocityScratch};
 use crate::bin::{clone_atomics, counting_sort, counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
+use std::sync::atomic::AtomicU32;
 use std::sync::atomic::Ordering::Relaxed;
-use std::sync::atomic::{AtomicU32, AtomicU8};
 
-/// A particle in its cell: centre and index (16 bytes; its depth `g = camera_y − y` is
-/// recomputed where needed, the same rounding every time).
+/// A particle in its cell: centre and place in its row's list (16 bytes; its index is
+/// `row_list[at]`, its depth `g = camera_y − y` is recomputed where needed, the same
+/// rounding every time).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(super) struct Slot {
     pub(super) pos: [f32; 3],
-    pub(super) index: u32,
+    pub(super) at: u32,
 }
 
 impl Slot {
@@ -40,8 +41,9 @@ pub struct CaptureScratch {
     /// `rows[z]..rows[z + 1]` of `row_list` (what the velocity pass walks for its heads).
     rows: Vec<u32>,
     row_list: Vec<AtomicU32>,
-    /// Per particle, the last velocity pass that found it a head (its `epoch`).
-    pub(super) head: Vec<AtomicU8>,
+    /// Per entry of `row_list`, the last velocity pass that found it a head: its `epoch`
+    /// in the top 8 bits, the column of its cell in the low 24 (see `velocity::HEAD_COLUMN`).
+    pub(super) mark: Vec<AtomicU32>,
     /// The tag of the current velocity pass (0: none yet).
     epoch: u8,
     /// The velocity pass's per-pixel arrays (kept with the cells: fresh pages fault).
@@ -58,11 +60,7 @@ impl Clone for CaptureScratch {
             live: self.live.clone(),
             rows: self.rows.clone(),
             row_list: clone_atomics(&self.row_list),
-            head: self
-                .head
-                .iter()
-                .map(|a| AtomicU8::new(a.load(Relaxed)))
-                .collect(),
+            mark: clone_atomics(&self.mark),
             epoch: self.epoch,
             velocity: self.velocity.clone(),
             lanes: self.lanes,
@@ -159,8 +157,6 @@ impl CaptureScratch {
                 &mut sort,
             );
         }
-        self.head.clear();
-        self.head.resize_with(n, || AtomicU8::new(0));
         self.epoch = 0;
         // The bucket of the others starts where the last row ends.
         self.rows.truncate(hgt + 1);
@@ -199,7 +195,7 @@ impl CaptureScratch {
                 let i = members[j.load(Relaxed) as usize].load(Relaxed);
                 *slot = Slot {
                     pos: pos(i as usize),
-                    index: i,
+                    at: base + j.load(Relaxed),
                 };
                 keys.push(depth_key(slot.g(cam)));
             }
@@ -210,23 +206,29 @@ impl CaptureScratch {
         });
         self.live.clear();
         self.live.extend_from_slice(&self.start[..cells]);
+        self.mark.clear();
+        self.mark.resize_with(kept, || AtomicU32::new(0));
     }
 
-    /// Starts a velocity pass: its tag for [`CaptureScratch::head`].
+    /// Starts a velocity pass: its tag for [`CaptureScratch::mark`].
     pub(super) fn next_epoch(&mut self) -> u8 {
         self.epoch = self.epoch.wrapping_add(1);
         if self.epoch == 0 {
-            self.head.iter_mut().for_each(|h| *h.get_mut() = 0);
+            self.mark.iter_mut().for_each(|h| *h.get_mut() = 0);
             self.epoch = 1;
         }
         self.epoch
     }
 
-    /// The particles of row `z` in index order (peeled ones too).
-    pub(super) fn row(&self, z: usize) -> impl Iterator<Item = usize> + '_ {
-        self.row_list[self.rows[z] as usize..self.rows[z + 1] as usize]
-            .iter()
-            .map(|i| i.load(Relaxed) as usize)
+    /// The places in the rows' lists of row `z`'s particles, in index order (peeled ones too).
+    pub(super) fn row_span(&self, z: usize) -> core::ops::Range<usize> {
+        self.rows[z] as usize..self.rows[z + 1] as usize
+    }
+
+    /// The particle at place `j` of the rows' lists.
+    #[inline]
+    pub(super) fn member(&self, j: usize) -> usize {
+        self.row_list[j].load(Relaxed) as usize
     }
 
     /// Active particles.
@@ -241,7 +243,7 @@ impl CaptureScratch {
     pub(super) fn for_each_peeled(&self, mut f: impl FnMut(usize)) {
         for c in 0..self.live.len() {
             for s in &self.slots[self.start[c] as usize..self.live[c] as usize] {
-                f(s.index as usize);
+                f(self.row_list[s.at as usize].load(Relaxed) as usize);
             }
         }
     }

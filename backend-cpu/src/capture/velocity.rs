@@ -13,6 +13,9 @@ use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
 use std::sync::atomic::Ordering::Relaxed;
 
+/// The column bits of a head's tag (the low 24; the pass's epoch in the top 8).
+pub(super) const HEAD_COLUMN: u32 = (1 << 24) - 1;
+
 /// Pixel rows per band of the velocity splat (a band writes its rows only; a multiple of
 /// a block's rows).
 const SPLAT_BAND: usize = 4;
@@ -191,25 +194,37 @@ pub(super) fn capture_velocity(
     // from the top down to the cut) tagged with the pass's epoch, then the tagged ones
     // picked from the row's list in index order, each with the column of its cell (8 bytes
     // a head: the splat reads its centre and velocity, in index order).
+    // The tags are written at the heads' places in their row's list, with the column of
+    // their cell, so the picking reads the row's list in order (an image wider than the
+    // tag's 24 bits of column recomputes it from the centre).
+    let wide_image = w > HEAD_COLUMN as usize;
     let heads: Vec<Vec<(u32, u32)>> = (0..hgt)
         .into_par_iter()
         .map(|z| {
-            for c in z * w..(z + 1) * w {
+            for (x, c) in (z * w..(z + 1) * w).enumerate() {
                 let top = dmax[c];
                 if top == f32::NEG_INFINITY {
                     continue;
                 }
+                let tag = (epoch as u32) << 24 | (x as u32 & HEAD_COLUMN);
                 for sl in bins.active(c) {
                     if sl.g(cam) - top >= margin {
                         break;
                     }
-                    bins.head[sl.index as usize].store(epoch, Relaxed);
+                    bins.mark[sl.at as usize].store(tag, Relaxed);
                 }
             }
             let mut out = Vec::new();
-            for i in bins.row(z) {
-                if bins.head[i].load(Relaxed) == epoch {
-                    out.push((i as u32, column_of(p, pos(i)[0])));
+            for j in bins.row_span(z) {
+                let m = bins.mark[j].load(Relaxed);
+                if m >> 24 == epoch as u32 {
+                    let i = bins.member(j);
+                    let col = if wide_image {
+                        column_of(p, pos(i)[0])
+                    } else {
+                        m & HEAD_COLUMN
+                    };
+                    out.push((i as u32, col));
                 }
             }
             out
