@@ -265,19 +265,7 @@ fn capture_layers<'a>(
         let clock = std::time::Instant::now();
         capture_depth(p, bins, empty, depth);
         let d = clock.elapsed().as_secs_f64();
-        let epoch = bins.next_epoch();
-        let lanes = bins.lanes;
-        capture_velocity(
-            p,
-            bins,
-            epoch,
-            &pos,
-            &vel,
-            depth,
-            velocity,
-            &mut scratch,
-            lanes,
-        );
+        capture_velocity(p, bins, &pos, &vel, depth, velocity, &mut scratch);
         let v = clock.elapsed().as_secs_f64() - d;
         t.depth += d;
         t.velocity += v;

@@ -41,11 +41,9 @@ pub struct CaptureScratch {
     /// `rows[z]..rows[z + 1]` of `row_list` (what the velocity pass walks for its heads).
     rows: Vec<u32>,
     row_list: Vec<AtomicU32>,
-    /// Per entry of `row_list`, the last velocity pass that found it a head: its `epoch`
-    /// in the top 8 bits, the column of its cell in the low 24 (see `velocity::HEAD_COLUMN`).
+    /// Per entry of `row_list`, the velocity pass's head tag: the column of the head's cell
+    /// plus one, 0 where none (the pass clears the tags it picks).
     pub(super) mark: Vec<AtomicU32>,
-    /// The tag of the current velocity pass (0: none yet).
-    epoch: u8,
     /// The velocity pass's per-pixel arrays (kept with the cells: fresh pages fault).
     pub(super) velocity: VelocityScratch,
     /// The lanes the velocity splat runs on.
@@ -61,7 +59,6 @@ impl Clone for CaptureScratch {
             rows: self.rows.clone(),
             row_list: clone_atomics(&self.row_list),
             mark: clone_atomics(&self.mark),
-            epoch: self.epoch,
             velocity: self.velocity.clone(),
             lanes: self.lanes,
         }
@@ -157,7 +154,6 @@ impl CaptureScratch {
                 &mut sort,
             );
         }
-        self.epoch = 0;
         // The bucket of the others starts where the last row ends.
         self.rows.truncate(hgt + 1);
         let kept = self.rows[hgt] as usize;
@@ -208,16 +204,6 @@ impl CaptureScratch {
         self.live.extend_from_slice(&self.start[..cells]);
         self.mark.clear();
         self.mark.resize_with(kept, || AtomicU32::new(0));
-    }
-
-    /// Starts a velocity pass: its tag for [`CaptureScratch::mark`].
-    pub(super) fn next_epoch(&mut self) -> u8 {
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            self.mark.iter_mut().for_each(|h| *h.get_mut() = 0);
-            self.epoch = 1;
-        }
-        self.epoch
     }
 
     /// The places in the rows' lists of row `z`'s particles, in index order (peeled ones too).

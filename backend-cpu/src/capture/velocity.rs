@@ -7,14 +7,11 @@
 use super::lanes::Lanes;
 #[cfg(target_arch = "x86_64")]
 use super::lanes::F8;
-use super::{column_of, reach_cells, CaptureScratch};
+use super::{reach_cells, CaptureScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
 use std::sync::atomic::Ordering::Relaxed;
-
-/// The column bits of a head's tag (the low 24; the pass's epoch in the top 8).
-pub(super) const HEAD_COLUMN: u32 = (1 << 24) - 1;
 
 /// Pixel rows per band of the velocity splat (a band writes its rows only; a multiple of
 /// a block's rows).
@@ -117,21 +114,19 @@ pub(super) struct VelocityScratch {
 /// point, so in a cell sorted by `g` the particles from the first one with `g − D ≥ M`
 /// on carry none — `D` the deepest surface within reach of the cell, `M` the rounding
 /// margin at the deepest surface of the layer (the depth pass's bound, with the surface
-/// for the sphere). Each row's heads are tagged with `epoch`, then picked from the row's
-/// particles in index order; then each band of pixel rows takes the rows of heads that
+/// for the sphere). Each row's heads are tagged at their places in the row's list of
+/// particles in index order, then picked (and their tags cleared) by reading that list;
+/// then each band of pixel rows takes the rows of heads that
 /// reach it in order, top to bottom, and adds their terms into its pixels: every pixel
 /// sums the terms of the splat of all active particles, in its (row, index) order.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn capture_velocity(
     p: &CaptureParams,
     bins: &CaptureScratch,
-    epoch: u8,
     pos: impl Fn(usize) -> [f32; 3] + Sync,
     vel: impl Fn(usize) -> [f32; 3] + Sync,
     depth: &[f32],
     velocity: &mut [f32],
     scratch: &mut VelocityScratch,
-    lanes: SplatLanes,
 ) {
     let (w, hgt) = (p.width as usize, p.height as usize);
     let (cam, h) = (p.camera_y, p.kernel_radius);
@@ -191,13 +186,11 @@ pub(super) fn capture_velocity(
         .fold(0.0f32, |a, d| a.max(d.abs()));
     let margin = h * (1.0 + 1e-3) + 8.0 * f32::EPSILON * (cam.abs() + 2.0 * dabs + 2.0 * h);
     // Each row's heads in particle order: the heads of its cells (the active particles
-    // from the top down to the cut) tagged with the pass's epoch, then the tagged ones
-    // picked from the row's list in index order, each with the column of its cell (8 bytes
-    // a head: the splat reads its centre and velocity, in index order).
-    // The tags are written at the heads' places in their row's list, with the column of
-    // their cell, so the picking reads the row's list in order (an image wider than the
-    // tag's 24 bits of column recomputes it from the centre).
-    let wide_image = w > HEAD_COLUMN as usize;
+    // from the top down to the cut) tagged at their places in the row's list of particles
+    // in index order with the column of their cell plus one, then picked by reading that
+    // list in order, each with its column, and their tags cleared for the next pass (8
+    // bytes a head: the splat reads its centre and velocity, in index order). A row's
+    // cells hold only the row's particles, so a row task touches only its row's tags.
     let heads: Vec<Vec<(u32, u32)>> = (0..hgt)
         .into_par_iter()
         .map(|z| {
@@ -206,7 +199,7 @@ pub(super) fn capture_velocity(
                 if top == f32::NEG_INFINITY {
                     continue;
                 }
-                let tag = (epoch as u32) << 24 | (x as u32 & HEAD_COLUMN);
+                let tag = x as u32 + 1;
                 for sl in bins.active(c) {
                     if sl.g(cam) - top >= margin {
                         break;
@@ -217,14 +210,9 @@ pub(super) fn capture_velocity(
             let mut out = Vec::new();
             for j in bins.row_span(z) {
                 let m = bins.mark[j].load(Relaxed);
-                if m >> 24 == epoch as u32 {
-                    let i = bins.member(j);
-                    let col = if wide_image {
-                        column_of(p, pos(i)[0])
-                    } else {
-                        m & HEAD_COLUMN
-                    };
-                    out.push((i as u32, col));
+                if m != 0 {
+                    bins.mark[j].store(0, Relaxed);
+                    out.push((bins.member(j) as u32, m - 1));
                 }
             }
             out
@@ -242,7 +230,7 @@ pub(super) fn capture_velocity(
     };
     let bands = velocity.par_chunks_mut(3 * w * SPLAT_BAND).enumerate();
     #[cfg(target_arch = "x86_64")]
-    if lanes == SplatLanes::Best {
+    if bins.lanes == SplatLanes::Best {
         if let Some(v3) = pulp::x86::V3::try_new() {
             // Each band's whole splat inlined into a function compiled with the v3
             // features (the closures rayon calls are compiled without them).
@@ -262,7 +250,6 @@ pub(super) fn capture_velocity(
             return;
         }
     }
-    let _ = lanes;
     let spx = band.columns::<wide::f32x4>();
     bands.for_each_init(Vec::new, |blocks, (b, out)| {
         band.splat_band(b, &spx, blocks, out)
