@@ -10,12 +10,13 @@
 //!
 //! ## Depth (a min-reduction, exact in any order)
 //! Each block of four pixels of a row visits the cells within `⌊½ + r/s + slack⌋` of any of
-//! them and, in each, the particles from the top down, applying
-//! [`sphere_depth`](spindrift_core::capture::sphere_depth) in all four lanes at once (a
-//! particle out of a pixel's reach misses its centre). A sphere's depth at any pixel is at
-//! least `g − √(r·r)` (in floating point too: `√(r² − ρ²) ≤ √(r²)`), so a cell's scan stops
-//! at the first particle with `g − √(r·r) ≥` the best depth so far of every pixel of the
-//! block it reaches (`capture/depth.rs`).
+//! them, applying [`sphere_depth`](spindrift_core::capture::sphere_depth) in all four lanes
+//! at once (a particle out of a pixel's reach misses its centre): first to the top particle
+//! of every cell (tests that do not wait on each other), then, in each cell, to the
+//! particles below from the top down. A sphere's depth at any pixel is at least `g − √(r·r)`
+//! (in floating point too: `√(r² − ρ²) ≤ √(r²)`), so a cell's scan stops at the first
+//! particle with `g − √(r·r) ≥` the best depth so far of every pixel of the block it
+//! reaches (`capture/depth.rs`).
 //!
 //! ## Velocity (`Σ W·v / Σ W`, summed in row order, then particle index)
 //! A particle more than `h` below every surface point within the kernel's reach of its
@@ -23,10 +24,13 @@
 //! heads of the cells take part (the cut is at the deepest surface in reach, with the
 //! rounding margin). Each row's heads are tagged at their places in the row's list of its
 //! particles in index order (a cell entry holds its place there), then picked by reading
-//! that list in order; each band of pixel
-//! rows then splats the rows of heads that reach it, top to bottom, into its pixels with
-//! [`velocity_weight`](spindrift_core::capture::velocity_weight): every pixel sums the same terms in the same order as a splat of
-//! all active particles in (row, index) order would, without a sort per pixel.
+//! that list in order; each band of pixel rows then splats the rows of heads that reach
+//! it, top to bottom, into its pixels with
+//! [`velocity_weight`](spindrift_core::capture::velocity_weight): every pixel sums the
+//! same terms in the same order as a splat of all active particles in (row, index) order
+//! would, without a sort per pixel. A head's terms go into blocks of pixels, a line of
+//! blocks per row (or pair of rows) of them, every line as long as the longest that the
+//! kernel's reach can touch, so that no branch in the splat follows a head's column.
 //!
 //! ## Peeling
 //! [`peel_test`] against the layer at the particle's own pixel, which is its cell's pixel.

@@ -186,6 +186,9 @@ fn capture_cells_match_the_splat_on_random_scenes() {
         (5, 300, 0.05, 0.01, 0.11),
         // The presets': d_p = 0.62·dx, three pixels per cell, h = 2·d_p (r/s = 0.93, h/s = 3.7).
         (6, 15_000, 0.0097, 0.0052, 0.0194),
+        // Kernels whose lines of blocks are one block (h/s = 0.4) and four (h/s = 5.2).
+        (7, 6_000, 0.01, 0.02, 0.008),
+        (8, 6_000, 0.01, 0.01, 0.052),
     ] {
         let p = CaptureParams::new(1.0, 0.7, 0.65, dp, s, h).unwrap();
         let (pos, vel) = slab(seed, n, 1.0, 0.7);

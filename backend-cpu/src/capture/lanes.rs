@@ -23,6 +23,8 @@ pub(super) trait Lanes:
     fn sqrt(self) -> Self;
     /// `d` where `rho2 ≤ r2` and `d < best`, `best` elsewhere (NaN fails both tests).
     fn nearer(best: Self, d: Self, rho2: Self, r2: Self) -> Self;
+    /// Bit `l` set where lane `l` of `self` is at least that of `o` (NaN: clear).
+    fn ge_bits(self, o: Self) -> u32;
 }
 
 /// Four lanes: `wide::f32x4`, SSE2 on every x86-64 (as the neighbour loops of
@@ -63,6 +65,11 @@ impl Lanes for wide::f32x4 {
     fn nearer(best: Self, d: Self, rho2: Self, r2: Self) -> Self {
         use wide::{CmpLe, CmpLt};
         (rho2.cmp_le(r2) & d.cmp_lt(best)).blend(d, best)
+    }
+    #[inline(always)]
+    fn ge_bits(self, o: Self) -> u32 {
+        use wide::CmpGe;
+        self.cmp_ge(o).move_mask() as u32
     }
 }
 
@@ -149,6 +156,10 @@ mod eight {
                     best.0[l]
                 }
             }))
+        }
+        #[inline(always)]
+        fn ge_bits(self, o: Self) -> u32 {
+            (0..8).fold(0, |m, l| m | ((self.0[l] >= o.0[l]) as u32) << l)
         }
     }
 }

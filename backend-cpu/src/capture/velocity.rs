@@ -223,6 +223,7 @@ pub(super) fn capture_velocity(
         reach: &reach,
         heads: &heads,
         k,
+        run: (2 * (k + 1) + 2 * COLS - 3) / COLS,
         hh,
         pos: &pos,
         vel: &vel,
@@ -295,6 +296,11 @@ struct Band<'a, P, Q> {
     reach: &'a [usize],
     heads: &'a [Vec<(u32, u32)>],
     k: usize,
+    /// The blocks of every line of a head's terms: the most that the `2k + 1` columns of
+    /// a cell's reach can touch (their first column the last of a block). A line that
+    /// ended at the head's last block (2.7 blocks on average, against 3 at the presets'
+    /// kernel) mispredicted its end: ≈ 12% of the velocity pass.
+    run: usize,
     hh: f32,
     pos: &'a P,
     vel: &'a Q,
@@ -306,19 +312,39 @@ where
     P: Fn(usize) -> [f32; 3] + Sync,
     Q: Fn(usize) -> [f32; 3] + Sync,
 {
-    /// The pixel centres' x of a row of blocks, one block more than the image's columns
-    /// need (no fluid there).
+    /// The pixel centres' x of a row of blocks, with `run` blocks past the image's
+    /// columns (no fluid there), so that a run from any block of the image fits.
     fn columns<V: Lanes>(&self) -> Vec<V> {
-        let bw = self.p.width as usize / COLS + 1;
+        let bw = self.p.width as usize / COLS + self.run;
         (0..bw)
             .map(|b| V::from_fn(|l| self.p.pixel_centre((b * COLS + l % COLS) as u32, 0).0))
             .collect()
     }
 
-    /// One band: its blocks' surface points, then the terms of every head row that reaches
-    /// it, top to bottom (in a row, particle order), then the means.
+    /// One band's splat, with the lines' length fixed at compile time where it is at most
+    /// four blocks (the loop over a line's blocks unrolled: ≈ 5% of the pass).
     #[inline(always)]
     fn splat_band<V: Lanes>(
+        &self,
+        band: usize,
+        spx: &[V],
+        blocks: &mut Vec<Block<V>>,
+        out: &mut [f32],
+    ) {
+        match self.run {
+            1 => self.splat_runs::<V, 1>(band, spx, blocks, out),
+            2 => self.splat_runs::<V, 2>(band, spx, blocks, out),
+            3 => self.splat_runs::<V, 3>(band, spx, blocks, out),
+            4 => self.splat_runs::<V, 4>(band, spx, blocks, out),
+            _ => self.splat_runs::<V, 0>(band, spx, blocks, out),
+        }
+    }
+
+    /// One band: its blocks' surface points, then the terms of every head row that reaches
+    /// it, top to bottom (in a row, particle order), then the means. Every line of a
+    /// head's terms runs over `RUN` blocks (0: `self.run`).
+    #[inline(always)]
+    fn splat_runs<V: Lanes, const RUN: usize>(
         &self,
         band: usize,
         spx: &[V],
@@ -354,6 +380,7 @@ where
             }
         }
         let hhv = V::splat(hh);
+        let run = if RUN > 0 { RUN } else { self.run };
         for (cz, row) in self
             .heads
             .iter()
@@ -372,41 +399,41 @@ where
                     v: v.map(V::splat),
                 };
                 for s in (r0 - z_lo) / rpb..=(r1 - z_lo) / rpb {
-                    // The rows of this row of blocks that take terms: in reach of the head's
-                    // row, and near. The squared distance is (dx² + dy²) + dz², rounded at
-                    // each step: at least dz² rounded (rounding is monotone), so a row
-                    // with dz² ≥ h² has no weight, exactly; its lanes get dz² = +∞ (no
-                    // weight either: q = −∞), as do the rows out of reach.
+                    // The line's rows in reach of the head's cell take its terms where
+                    // near: the squared distance is (dx² + dy²) + dz², rounded at each
+                    // step, so at least dz² rounded (rounding is monotone), and a row with
+                    // dz² ≥ h² has no weight, exactly. Its lanes get dz² = +∞ (no weight
+                    // either: q = −∞), as do the rows out of reach. Whether a row is in
+                    // reach follows its offset from the head's row alone, the same for
+                    // every head of that row, so the branch on it is predicted; whether it
+                    // is near follows the head's z, and is selected without a branch.
                     let row = |r: usize| {
                         let z = z_lo + s * rpb + r;
-                        if z < r0 || z > r1 {
-                            return (0, f32::INFINITY);
-                        }
-                        let ez = self.reach[z.abs_diff(cz)];
+                        let reached = (r0..=r1).contains(&z) && self.reach[z.abs_diff(cz)] > 0;
                         let dz = c3[2] - spz[z - z_lo];
                         let d = dz * dz;
                         // (NaN is not near.)
-                        if ez > 0 && d < hh {
-                            (ez, d)
-                        } else {
-                            (0, f32::INFINITY)
-                        }
+                        (reached, if reached && d < hh { d } else { f32::INFINITY })
                     };
-                    let (e0, d0) = row(0);
-                    let (e1, d1) = if rpb > 1 { row(1) } else { (0, f32::INFINITY) };
-                    let e = e0.max(e1);
-                    if e == 0 {
+                    let (n0, d0) = row(0);
+                    let (n1, d1) = if rpb > 1 {
+                        row(1)
+                    } else {
+                        (false, f32::INFINITY)
+                    };
+                    if !(n0 || n1) {
                         continue;
                     }
                     // Built from the rows' values in registers (a vector load of lanes
                     // stored one by one would stall on the store forwarding).
                     let dz2 = V::from_fn(|l| if l < COLS { d0 } else { d1 });
-                    // The blocks of columns cx ± (e − 1). Their other lanes may take terms
-                    // too: a lane's test is exact, and a pixel in reach of no head's cell
-                    // has no weight from any particle.
-                    let (b0, b1) = ((cx.saturating_sub(e - 1)) / COLS, (cx + e - 1) / COLS);
-                    let b1 = b1.min(bw - 1);
-                    let line = blocks[s * bw..][b0..=b1].iter_mut().zip(&spx[b0..=b1]);
+                    // The run of blocks from column cx − k: it holds the columns cx ± k,
+                    // all that the head's cell reaches. Its other lanes may take terms too:
+                    // a lane's test is exact, and a pixel in reach of no head's cell has
+                    // no weight from any particle.
+                    let b0 = cx.saturating_sub(k) / COLS;
+                    let line = blocks[s * bw + b0..][..run].iter_mut();
+                    let line = line.zip(&spx[b0..][..run]);
                     if finite {
                         line.for_each(|(blk, &px)| blk.splat::<true>(px, &hd, dz2, hhv));
                     } else {
