@@ -283,3 +283,81 @@ fn capture_cells_match_the_splat_on_extreme_input() {
     check("empty", &p, &[], &[], 3, dp);
     check("one", &p, &[[0.25, 0.3, 0.25]], &[[1.0, 2.0, 3.0]], 2, dp);
 }
+
+/// The last y from `inside` towards `outside` (either side of it) at which a particle at
+/// (x, ·, z) still gives the surface point `s` a weight: a bisection on the floats between.
+fn edge_of_kernel(x: f32, z: f32, s: [f32; 3], h: f32, inside: f32, outside: f32) -> f32 {
+    let weighs = |y: f32| velocity_weight(distance2([x, y, z], s), h) > 0.0;
+    assert!(weighs(inside) && !weighs(outside));
+    // Positive floats are ordered as their bits.
+    let (mut a, mut b) = (inside.to_bits(), outside.to_bits());
+    while a.abs_diff(b) > 1 {
+        let m = if a < b { a + (b - a) / 2 } else { b + (a - b) / 2 };
+        if weighs(f32::from_bits(m)) {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    f32::from_bits(a)
+}
+
+#[test]
+fn capture_cells_keep_the_terms_at_the_edge_of_the_kernel() {
+    // A flat sheet of small spheres at rest, and probes below and above it, each at the
+    // last float of y at which one pixel's surface point still takes a weight from it
+    // (≈ 10⁻²⁰), in a row dz from the probe and in its column (dx = 0), with a velocity of
+    // 10³⁰ so that the term shows in that pixel's mean. The splat's cuts (heads, rows too
+    // far from every surface point) must keep every such term.
+    let (r, s, h) = (0.003f32, 0.01f32, 0.0372f32);
+    let p = CaptureParams::new(0.5, 0.5, 1.0, r, s, h).unwrap();
+    let (mut pos, mut vel) = (Vec::new(), Vec::new());
+    for j in 0..100 {
+        for i in 0..100 {
+            pos.push([0.05 + i as f32 * 0.004, 0.3, 0.05 + j as f32 * 0.004]);
+            vel.push([0.0; 3]);
+        }
+    }
+    let mut scratch = CaptureScratch::default();
+    let (sheet, _) = capture_frame(&p, &pos, &vel, 1, r, &mut scratch, &mut Vec::new());
+    let w = p.width as usize;
+    let mut probes = 0;
+    for (k, dz_h) in [0.0f32, 0.3, 0.6, 0.8, 0.95, 0.99].iter().enumerate() {
+        for above in [false, true] {
+            // The target pixel, and the probe in its column: below, at a row offset of
+            // dz; above, half a pixel off the rows' centres (its sphere covers no pixel
+            // centre, so the surface stays the sheet's).
+            let (tx, tz) = (8 + 3 * k as u32 + if above { 20 } else { 0 }, 20u32);
+            let (px, pz) = p.pixel_centre(tx, tz);
+            let d = sheet[0].depth[tz as usize * w + tx as usize];
+            assert!(d.is_finite(), "the sheet covers pixel ({tx}, {tz})");
+            let sp = surface_point(p.camera_y, px, pz, d);
+            let dz = if above {
+                ((dz_h * h / s).floor() + 0.5) * s
+            } else {
+                dz_h * h
+            };
+            let z = pz + dz;
+            let reach = (h * h - dz * dz).max(0.0).sqrt();
+            let (inside, outside) = if above {
+                (sp[1] + 0.5 * reach, sp[1] + 1.1 * reach + h)
+            } else {
+                (sp[1] - 0.5 * reach, sp[1] - 1.1 * reach - h)
+            };
+            if !velocity_weight(distance2([px, inside, z], sp), h).gt(&0.0) {
+                continue;
+            }
+            let y = edge_of_kernel(px, z, sp, h, inside, outside);
+            pos.push([px, y, z]);
+            vel.push([1e30, -1e30, 1e30]);
+            probes += 1;
+        }
+    }
+    assert!(probes >= 10, "{probes} probes");
+    // The probes show: the target pixels' means are huge.
+    let (with, _) = capture_frame(&p, &pos, &vel, 1, r, &mut scratch, &mut Vec::new());
+    let huge = with[0].velocity.chunks(3).filter(|v| v[0] > 1e6).count();
+    assert!(huge >= probes, "{huge} pixels show the {probes} probes");
+    check("edge of the kernel", &p, &pos, &vel, 1, r);
+    check("edge of the kernel, 2 layers", &p, &pos, &vel, 2, r);
+}
