@@ -292,7 +292,11 @@ fn edge_of_kernel(x: f32, z: f32, s: [f32; 3], h: f32, inside: f32, outside: f32
     // Positive floats are ordered as their bits.
     let (mut a, mut b) = (inside.to_bits(), outside.to_bits());
     while a.abs_diff(b) > 1 {
-        let m = if a < b { a + (b - a) / 2 } else { b + (a - b) / 2 };
+        let m = if a < b {
+            a + (b - a) / 2
+        } else {
+            b + (a - b) / 2
+        };
         if weighs(f32::from_bits(m)) {
             a = m;
         } else {

@@ -1,11 +1,11 @@
 //! The cells of the CPU capture (see the parent module's docs, "The cells"): the particles
-//! binned by the pixel of their centre — the shared stable counting sort of
-//! [`crate::bin`], so each cell lists its particles in index order — then each cell sorted
-//! by depth.
+//! binned by the pixel of their centre — by row with the shared stable counting sort of
+//! [`crate::bin`], then each row by column with a stable counting sort of its own, so each
+//! cell lists its particles in index order — then each cell sorted by depth.
 
 use super::column_of;
 use super::velocity::{SplatLanes, VelocityScratch};
-use crate::bin::{clone_atomics, counting_sort, counting_sort_by, SortScratch};
+use crate::bin::{clone_atomics, counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
 use std::sync::atomic::AtomicU32;
@@ -109,6 +109,15 @@ fn sort_cell(cell: &mut [Slot], keys: &mut [u32]) {
     }
 }
 
+/// A binning thread's buffers for its rows (kept across the rows it takes).
+#[derive(Default)]
+struct RowScratch {
+    cents: Vec<[f32; 3]>,
+    cols: Vec<u32>,
+    next: Vec<u32>,
+    keys: Vec<u32>,
+}
+
 impl CaptureScratch {
     /// Runs the velocity splat on these lanes from now on ([`SplatLanes::Best`] unless
     /// set). Every choice gives the same bits; [`SplatLanes::Portable`] is there to
@@ -120,8 +129,9 @@ impl CaptureScratch {
     /// Bins the particles `i < n` with `keep(i)` into the cells of `p`, each cell sorted by
     /// depth; all of them active. The rows come from the shared stable counting sort (in
     /// parallel over chunks of the index range; the others go to one bucket past the last
-    /// row); then each row in parallel sorts its particles by column with the same sort
-    /// (each cell in index order) and each cell by depth.
+    /// row); then each row in parallel reads its particles' centres once and sorts them by
+    /// column with a stable counting sort (each cell in index order; each thread keeps
+    /// its buffers across its rows), and each cell by depth.
     pub(super) fn bin(
         &mut self,
         p: &CaptureParams,
@@ -172,34 +182,52 @@ impl CaptureScratch {
             parts.push((z, row, st));
             (rest, starts) = (tail, stail);
         }
-        parts.into_par_iter().for_each(|(z, row, st)| {
-            let base = rows[z];
-            let members = &list[base as usize..rows[z + 1] as usize];
-            // The row's particles by column (the shared stable counting sort, so each
-            // cell in index order): the cells' starts, then the slots.
-            let cols: Vec<u32> = members
-                .iter()
-                .map(|i| column_of(p, pos(i.load(Relaxed) as usize)[0]))
-                .collect();
-            let (mut at, mut order) = (Vec::new(), Vec::new());
-            counting_sort(&cols, w, &mut at, &mut order, &mut SortScratch::default());
-            for (s, &a) in st.iter_mut().zip(&at) {
-                *s = base + a;
-            }
-            let mut keys = Vec::with_capacity(row.len());
-            for (slot, j) in row.iter_mut().zip(&order) {
-                let i = members[j.load(Relaxed) as usize].load(Relaxed);
-                *slot = Slot {
-                    pos: pos(i as usize),
-                    at: base + j.load(Relaxed),
-                };
-                keys.push(depth_key(slot.g(cam)));
-            }
-            for c in at.windows(2) {
-                let (a, e) = (c[0] as usize, c[1] as usize);
-                sort_cell(&mut row[a..e], &mut keys[a..e]);
-            }
-        });
+        parts
+            .into_par_iter()
+            .for_each_init(RowScratch::default, |rs, (z, row, st)| {
+                let base = rows[z];
+                let members = &list[base as usize..rows[z + 1] as usize];
+                // The row's centres read once, in index order, and their columns.
+                rs.cents.clear();
+                rs.cents
+                    .extend(members.iter().map(|i| pos(i.load(Relaxed) as usize)));
+                rs.cols.clear();
+                rs.cols.extend(rs.cents.iter().map(|c| column_of(p, c[0])));
+                // The stable counting sort by column (each cell in index order): the
+                // cells' starts, then each particle into its cell's next slot.
+                let next = &mut rs.next;
+                next.clear();
+                next.resize(w + 1, 0);
+                for &c in &rs.cols {
+                    next[c as usize + 1] += 1;
+                }
+                for x in 0..w {
+                    next[x + 1] += next[x];
+                }
+                for (s, &a) in st.iter_mut().zip(next.iter()) {
+                    *s = base + a;
+                }
+                let keys = &mut rs.keys;
+                keys.clear();
+                keys.resize(row.len(), 0);
+                for (j, (&c, &centre)) in rs.cols.iter().zip(&rs.cents).enumerate() {
+                    let o = &mut next[c as usize];
+                    let slot = Slot {
+                        pos: centre,
+                        at: base + j as u32,
+                    };
+                    keys[*o as usize] = depth_key(slot.g(cam));
+                    row[*o as usize] = slot;
+                    *o += 1;
+                }
+                // `next[x]` is now the end of cell x.
+                let mut a = 0;
+                for &e in &next[..w] {
+                    let e = e as usize;
+                    sort_cell(&mut row[a..e], &mut keys[a..e]);
+                    a = e;
+                }
+            });
         self.live.clear();
         self.live.extend_from_slice(&self.start[..cells]);
         self.mark.clear();
