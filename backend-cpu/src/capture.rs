@@ -3,10 +3,10 @@
 //!
 //! ## The cells
 //! Particles are binned by the pixel containing their centre (a stable counting sort by
-//! row, then each row's by column with the same sort, so each cell in index order), and
-//! each pixel's "cell" is sorted by `g = camera_y − y`, the depth of the centre below the
-//! camera (top first). The active particles of a cell are the tail `[live, end)` of its list;
-//! peeling moves the peeled ones in front of `live`, keeping the tail sorted.
+//! row, then each row's by column, so each cell in index order), and each pixel's "cell" is
+//! sorted by `g = camera_y − y`, the depth of the centre below the camera (top first). The
+//! active particles of a cell are the tail `[live, end)` of its list; peeling moves `live`
+//! past the peeled ones, which are the tail's first (below).
 //!
 //! ## Depth (a min-reduction, exact in any order)
 //! Each block of four pixels of a row visits the cells within `⌊½ + r/s + slack⌋` of any of
@@ -34,6 +34,8 @@
 //!
 //! ## Peeling
 //! [`peel_test`] against the layer at the particle's own pixel, which is its cell's pixel.
+//! The test is monotone in `g` (rounding is), so in a cell sorted by `g` the peeled
+//! particles are the first active ones: a peel tests them and the first one it keeps.
 //! [`Capture::capture_frame`] on [`CpuBackend`] runs the whole sequence of `#D` layers over
 //! one binning (what the pipeline calls); [`capture_frame`] is its host twin over slices;
 //! [`peel`] is the peel test over a flat list of particles.
@@ -98,49 +100,36 @@ fn reach_cells(p: &CaptureParams, reach: f32) -> usize {
     (0.5 + reach / p.pixel_size + FOOTPRINT_SLACK).floor() as usize
 }
 
-/// Peels the binned particles against the layer `depth`: in each cell the peeled particles
-/// move in front of `live`, the others keep their order. Returns how many were peeled.
+/// Peels the binned particles against the layer `depth`; returns how many were peeled.
+///
+/// A cell's active particles are sorted by `g = camera_y − y` (top first), and
+/// [`peel_test`] peels those with `(g − r) − d ≤ λ` at the cell's pixel: rounding is
+/// monotone, so `g − r` and then `(g − r) − d` never decrease along the cell, and the peeled
+/// ones are its first active particles (NaN, last in a cell, fails the test; a pixel
+/// without fluid peels the whole cell). The peel moves `live` past them, in order.
 fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambda: f32) -> usize {
     let w = p.width as usize;
-    let cam = p.camera_y;
-    let (start, live) = (&bins.start, &mut bins.live);
-    let mut parts = Vec::new();
-    let mut slots = &mut bins.slots[..];
-    let mut lives = &mut live[..];
-    let rows = (start.len() - 1) / w;
-    for z in 0..rows {
-        let len = (start[(z + 1) * w] - start[z * w]) as usize;
-        let (row, tail) = slots.split_at_mut(len);
-        let (lv, ltail) = lives.split_at_mut(w);
-        parts.push((z, row, lv));
-        slots = tail;
-        lives = ltail;
-    }
-    parts
-        .into_par_iter()
-        .map(|(z, row, lv)| {
-            let base = start[z * w];
+    let (cam, r) = (p.camera_y, p.radius);
+    let (start, slots, live) = (&bins.start, &bins.slots, &mut bins.live);
+    live.par_chunks_mut(w)
+        .enumerate()
+        .map(|(z, lv)| {
             let mut peeled = 0usize;
-            let mut keep: Vec<Slot> = Vec::new();
-            for x in 0..w {
+            for (x, l) in lv.iter_mut().enumerate() {
                 let c = z * w + x;
-                let (a, e) = ((lv[x] - base) as usize, (start[c + 1] - base) as usize);
                 let d = depth[c];
-                // Stable partition of [a, e): peeled in front, kept behind in order.
-                keep.clear();
-                let mut front = a;
-                for k in a..e {
-                    let s = row[k];
-                    if peel_test(particle_depth(cam, s.pos[1], p.radius), d, lambda) {
-                        row[front] = s;
-                        front += 1;
-                    } else {
-                        keep.push(s);
-                    }
-                }
-                row[front..e].copy_from_slice(&keep);
-                peeled += front - a;
-                lv[x] = base + front as u32;
+                let cell = &slots[*l as usize..start[c + 1] as usize];
+                let n = cell
+                    .iter()
+                    .take_while(|s| peel_test(particle_depth(cam, s.pos[1], r), d, lambda))
+                    .count();
+                debug_assert!(cell[n..].iter().all(|s| !peel_test(
+                    particle_depth(cam, s.pos[1], r),
+                    d,
+                    lambda
+                )));
+                *l += n as u32;
+                peeled += n;
             }
             peeled
         })
