@@ -41,9 +41,6 @@ pub struct CaptureScratch {
     /// `rows[z]..rows[z + 1]` of `row_list` (what the velocity pass walks for its heads).
     rows: Vec<u32>,
     row_list: Vec<AtomicU32>,
-    /// Per entry of `row_list`, the velocity pass's head tag: the column of the head's cell
-    /// plus one, 0 where none (the pass clears the tags it picks).
-    pub(super) mark: Vec<AtomicU32>,
     /// The velocity pass's per-pixel arrays (kept with the cells: fresh pages fault).
     pub(super) velocity: VelocityScratch,
     /// The lanes the velocity splat runs on.
@@ -58,7 +55,6 @@ impl Clone for CaptureScratch {
             live: self.live.clone(),
             rows: self.rows.clone(),
             row_list: clone_atomics(&self.row_list),
-            mark: clone_atomics(&self.mark),
             velocity: self.velocity.clone(),
             lanes: self.lanes,
         }
@@ -152,12 +148,14 @@ impl CaptureScratch {
             }
         };
         {
-            let (mut keys, mut sort) = (Vec::new(), SortScratch::default());
+            // The keys in the head tags' allocation (all 0 between passes, cleared below):
+            // a fresh megabyte a frame faulted in page by page.
+            let mut sort = SortScratch::default();
             counting_sort_by(
                 n,
                 row_of,
                 hgt + 1,
-                &mut keys,
+                &mut self.velocity.mark,
                 &mut self.rows,
                 &mut self.row_list,
                 None,
@@ -230,8 +228,8 @@ impl CaptureScratch {
             });
         self.live.clear();
         self.live.extend_from_slice(&self.start[..cells]);
-        self.mark.clear();
-        self.mark.resize_with(kept, || AtomicU32::new(0));
+        self.velocity.mark.clear();
+        self.velocity.mark.resize(kept, 0);
     }
 
     /// The places in the rows' lists of row `z`'s particles, in index order (peeled ones too).

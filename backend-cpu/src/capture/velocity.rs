@@ -11,7 +11,6 @@ use super::{reach_cells, CaptureScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::{surface_point, CaptureParams, FOOTPRINT_SLACK};
 use spindrift_core::is_fluid;
-use std::sync::atomic::Ordering::Relaxed;
 
 /// Pixel rows per band of the velocity splat (a band writes its rows only; a multiple of
 /// a block's rows).
@@ -105,6 +104,10 @@ impl SplatLanes {
 pub(super) struct VelocityScratch {
     dmax_rows: Vec<f32>,
     dmax: Vec<f32>,
+    /// Per entry of the rows' lists, the head tag: the column of the head's cell plus one,
+    /// 0 where none (the pass clears the tags it picks). Between passes all 0; the binning
+    /// also holds the keys of its sort by row in this allocation.
+    pub(super) mark: Vec<u32>,
 }
 
 /// Velocity pass: the kernel-weighted mean velocity at each fluid pixel's surface point
@@ -150,7 +153,11 @@ pub(super) fn capture_velocity(
     // The deepest fluid surface within k cells of each cell (−∞ where none): a separable
     // max over rows (of each row padded with k cells of −∞ each side), then columns. (Of
     // equal values, either zero may win: the cut below gives the same for both.)
-    let VelocityScratch { dmax_rows, dmax } = scratch;
+    let VelocityScratch {
+        dmax_rows,
+        dmax,
+        mark,
+    } = scratch;
     dmax_rows.clear();
     dmax_rows.resize(w * hgt, f32::NEG_INFINITY);
     dmax_rows
@@ -191,9 +198,17 @@ pub(super) fn capture_velocity(
     // list in order, each with its column, and their tags cleared for the next pass (8
     // bytes a head: the splat reads its centre and velocity, in index order). A row's
     // cells hold only the row's particles, so a row task touches only its row's tags.
-    let heads: Vec<Vec<(u32, u32)>> = (0..hgt)
+    let mut rows = Vec::with_capacity(hgt);
+    let mut rest = &mut mark[..];
+    for z in 0..hgt {
+        let span = bins.row_span(z);
+        let (tags, tail) = rest.split_at_mut(span.len());
+        rows.push((z, span.start, tags));
+        rest = tail;
+    }
+    let heads: Vec<Vec<(u32, u32)>> = rows
         .into_par_iter()
-        .map(|z| {
+        .map(|(z, base, tags)| {
             for (x, c) in (z * w..(z + 1) * w).enumerate() {
                 let top = dmax[c];
                 if top == f32::NEG_INFINITY {
@@ -204,15 +219,14 @@ pub(super) fn capture_velocity(
                     if sl.g(cam) - top >= margin {
                         break;
                     }
-                    bins.mark[sl.at as usize].store(tag, Relaxed);
+                    tags[sl.at as usize - base] = tag;
                 }
             }
             let mut out = Vec::new();
-            for j in bins.row_span(z) {
-                let m = bins.mark[j].load(Relaxed);
-                if m != 0 {
-                    bins.mark[j].store(0, Relaxed);
-                    out.push((bins.member(j) as u32, m - 1));
+            for (j, t) in tags.iter_mut().enumerate() {
+                if *t != 0 {
+                    out.push((bins.member(base + j) as u32, *t - 1));
+                    *t = 0;
                 }
             }
             out
@@ -322,7 +336,8 @@ where
     }
 
     /// One band's splat, with the lines' length fixed at compile time where it is at most
-    /// four blocks (the loop over a line's blocks unrolled: ≈ 5% of the pass).
+    /// four blocks (the loop over a line's blocks unrolled: ≈ 10% of the pass against a
+    /// loop of `self.run` blocks).
     #[inline(always)]
     fn splat_band<V: Lanes>(
         &self,
