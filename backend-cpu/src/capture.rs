@@ -118,16 +118,10 @@ fn peel_cells(p: &CaptureParams, bins: &mut CaptureScratch, depth: &[f32], lambd
             for (x, l) in lv.iter_mut().enumerate() {
                 let c = z * w + x;
                 let d = depth[c];
+                let peels = |s: &&Slot| peel_test(particle_depth(cam, s.pos[1], r), d, lambda);
                 let cell = &slots[*l as usize..start[c + 1] as usize];
-                let n = cell
-                    .iter()
-                    .take_while(|s| peel_test(particle_depth(cam, s.pos[1], r), d, lambda))
-                    .count();
-                debug_assert!(cell[n..].iter().all(|s| !peel_test(
-                    particle_depth(cam, s.pos[1], r),
-                    d,
-                    lambda
-                )));
+                let n = cell.iter().take_while(peels).count();
+                debug_assert!(!cell[n..].iter().any(|s| peels(&s)));
                 *l += n as u32;
                 peeled += n;
             }

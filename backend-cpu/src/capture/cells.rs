@@ -1,11 +1,11 @@
 //! The cells of the CPU capture (see the parent module's docs, "The cells"): the particles
-//! binned by the pixel of their centre — by row with the shared stable counting sort of
-//! [`crate::bin`], then each row by column with a stable counting sort of its own, so each
-//! cell lists its particles in index order — then each cell sorted by depth.
+//! binned by the pixel of their centre — the shared stable counting sort of
+//! [`crate::bin`], by row, then each row's by column, so each cell lists its particles in
+//! index order — then each cell sorted by depth.
 
 use super::column_of;
 use super::velocity::{SplatLanes, VelocityScratch};
-use crate::bin::{clone_atomics, counting_sort_by, SortScratch};
+use crate::bin::{clone_atomics, counting_sort, counting_sort_by, SortScratch};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
 use std::sync::atomic::AtomicU32;
@@ -110,7 +110,9 @@ fn sort_cell(cell: &mut [Slot], keys: &mut [u32]) {
 struct RowScratch {
     cents: Vec<[f32; 3]>,
     cols: Vec<u32>,
-    next: Vec<u32>,
+    at: Vec<u32>,
+    order: Vec<AtomicU32>,
+    sort: SortScratch,
     keys: Vec<u32>,
 }
 
@@ -126,8 +128,8 @@ impl CaptureScratch {
     /// depth; all of them active. The rows come from the shared stable counting sort (in
     /// parallel over chunks of the index range; the others go to one bucket past the last
     /// row); then each row in parallel reads its particles' centres once and sorts them by
-    /// column with a stable counting sort (each cell in index order; each thread keeps
-    /// its buffers across its rows), and each cell by depth.
+    /// column with the same sort (each cell in index order; each thread keeps its buffers
+    /// across its rows), and each cell by depth.
     pub(super) fn bin(
         &mut self,
         p: &CaptureParams,
@@ -191,39 +193,24 @@ impl CaptureScratch {
                     .extend(members.iter().map(|i| pos(i.load(Relaxed) as usize)));
                 rs.cols.clear();
                 rs.cols.extend(rs.cents.iter().map(|c| column_of(p, c[0])));
-                // The stable counting sort by column (each cell in index order): the
-                // cells' starts, then each particle into its cell's next slot.
-                let next = &mut rs.next;
-                next.clear();
-                next.resize(w + 1, 0);
-                for &c in &rs.cols {
-                    next[c as usize + 1] += 1;
-                }
-                for x in 0..w {
-                    next[x + 1] += next[x];
-                }
-                for (s, &a) in st.iter_mut().zip(next.iter()) {
+                // The shared stable counting sort by column (each cell in index order):
+                // the cells' starts, then the slots in that order.
+                counting_sort(&rs.cols, w, &mut rs.at, &mut rs.order, &mut rs.sort);
+                for (s, &a) in st.iter_mut().zip(&rs.at) {
                     *s = base + a;
                 }
-                let keys = &mut rs.keys;
-                keys.clear();
-                keys.resize(row.len(), 0);
-                for (j, (&c, &centre)) in rs.cols.iter().zip(&rs.cents).enumerate() {
-                    let o = &mut next[c as usize];
-                    let slot = Slot {
-                        pos: centre,
+                rs.keys.clear();
+                for (slot, j) in row.iter_mut().zip(&rs.order) {
+                    let j = j.load(Relaxed) as usize;
+                    *slot = Slot {
+                        pos: rs.cents[j],
                         at: base + j as u32,
                     };
-                    keys[*o as usize] = depth_key(slot.g(cam));
-                    row[*o as usize] = slot;
-                    *o += 1;
+                    rs.keys.push(depth_key(slot.g(cam)));
                 }
-                // `next[x]` is now the end of cell x.
-                let mut a = 0;
-                for &e in &next[..w] {
-                    let e = e as usize;
-                    sort_cell(&mut row[a..e], &mut keys[a..e]);
-                    a = e;
+                for c in rs.at.windows(2) {
+                    let (a, e) = (c[0] as usize, c[1] as usize);
+                    sort_cell(&mut row[a..e], &mut rs.keys[a..e]);
                 }
             });
         self.live.clear();

@@ -5,7 +5,7 @@
 //! splat's, were slower in both shapes measured: a row of eight scans 30 cells, and two rows
 //! of four, written as plain arrays, were not turned into vector instructions.)
 
-use super::lanes::Lanes;
+use super::lanes::DepthLanes;
 use super::{reach_cells, CaptureScratch, Slot};
 use rayon::prelude::*;
 use spindrift_core::capture::CaptureParams;
@@ -36,7 +36,7 @@ pub(super) fn capture_depth(
 
 /// The depths of row `z`, a block of `V::LANES` pixels at a time.
 #[inline(always)]
-fn depth_row<V: Lanes>(
+fn depth_row<V: DepthLanes>(
     p: &CaptureParams,
     bins: &CaptureScratch,
     empty: f32,

@@ -19,6 +19,11 @@ pub(super) trait Lanes:
     fn where_positive(q: Self, t: Self) -> Self;
     /// `a + t·c` where `d2 < hh` and `t > 0`, `a` elsewhere (NaN fails both tests).
     fn add_hit(a: Self, tc: Self, d2: Self, hh: Self, t: Self) -> Self;
+}
+
+/// The depth pass's operations besides, on the four lanes only (the pass runs on four lanes
+/// on every CPU).
+pub(super) trait DepthLanes: Lanes {
     /// The correctly rounded square root (as `libm::sqrtf`).
     fn sqrt(self) -> Self;
     /// `d` where `rho2 ≤ r2` and `d < best`, `best` elsewhere (NaN fails both tests).
@@ -57,6 +62,9 @@ impl Lanes for wide::f32x4 {
         use wide::{CmpGt, CmpLt};
         (d2.cmp_lt(hh) & t.cmp_gt(Self::ZERO)).blend(a + tc, a)
     }
+}
+
+impl DepthLanes for wide::f32x4 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         wide::f32x4::sqrt(self)
@@ -142,24 +150,6 @@ mod eight {
                     a.0[l]
                 }
             }))
-        }
-        #[inline(always)]
-        fn sqrt(self) -> Self {
-            Self(self.0.map(f32::sqrt))
-        }
-        #[inline(always)]
-        fn nearer(best: Self, d: Self, rho2: Self, r2: Self) -> Self {
-            Self(core::array::from_fn(|l| {
-                if rho2.0[l] <= r2.0[l] && d.0[l] < best.0[l] {
-                    d.0[l]
-                } else {
-                    best.0[l]
-                }
-            }))
-        }
-        #[inline(always)]
-        fn ge_bits(self, o: Self) -> u32 {
-            (0..8).fold(0, |m, l| m | ((self.0[l] >= o.0[l]) as u32) << l)
         }
     }
 }

@@ -135,21 +135,14 @@ pub(super) fn capture_velocity(
     let (cam, h) = (p.camera_y, p.kernel_radius);
     let k = reach_cells(p, h);
     let hh = h * h;
-    // Cell offsets whose nearest point lies at least h from the pixel centre hold no
-    // particle within h (the slack covers the rounding of `x / s`): per row offset, the
-    // column offsets in reach.
+    // A row of cells whose nearest point lies at least h from a pixel row's centres holds
+    // no particle within h of them (the slack covers the rounding of `z / s`): the row
+    // offsets in reach, each side (the own row always is, h being positive).
     let hs = h / p.pixel_size;
     let gap = |o: usize| (o as f32 - 0.5 - FOOTPRINT_SLACK).max(0.0);
-    let reach: Vec<usize> = (0..=k)
-        .map(|dz| {
-            (0..=k)
-                .take_while(|&dx| {
-                    let (a, b) = (gap(dx), gap(dz));
-                    a * a + b * b < hs * hs * (1.0 + 1e-3)
-                })
-                .count()
-        })
-        .collect();
+    let kz = (1..=k)
+        .take_while(|&dz| gap(dz) * gap(dz) < hs * hs * (1.0 + 1e-3))
+        .count();
     // The deepest fluid surface within k cells of each cell (−∞ where none): a separable
     // max over rows (of each row padded with k cells of −∞ each side), then columns. (Of
     // equal values, either zero may win: the cut below gives the same for both.)
@@ -234,7 +227,7 @@ pub(super) fn capture_velocity(
         .collect();
     let band = Band {
         p,
-        reach: &reach,
+        kz,
         heads: &heads,
         k,
         run: (2 * (k + 1) + 2 * COLS - 3) / COLS,
@@ -306,8 +299,8 @@ where
 /// The splat's inputs, shared by the bands.
 struct Band<'a, P, Q> {
     p: &'a CaptureParams,
-    /// Per row offset, the column offsets in reach.
-    reach: &'a [usize],
+    /// The rows of pixels in reach of a row of cells, each side.
+    kz: usize,
     heads: &'a [Vec<(u32, u32)>],
     k: usize,
     /// The blocks of every line of a head's terms: the most that the `2k + 1` columns of
@@ -400,10 +393,14 @@ where
             .heads
             .iter()
             .enumerate()
-            .take((z_hi - 1 + k).min(hgt - 1) + 1)
-            .skip(z_lo.saturating_sub(k))
+            .take((z_hi - 1 + self.kz).min(hgt - 1) + 1)
+            .skip(z_lo.saturating_sub(self.kz))
         {
-            let (r0, r1) = (cz.saturating_sub(k).max(z_lo), (cz + k).min(z_hi - 1));
+            // The band's rows in reach of the head's row (never none).
+            let (r0, r1) = (
+                cz.saturating_sub(self.kz).max(z_lo),
+                (cz + self.kz).min(z_hi - 1),
+            );
             for &(i, cx) in row {
                 let (c3, v) = ((self.pos)(i as usize), (self.vel)(i as usize));
                 let cx = cx as usize;
@@ -414,31 +411,25 @@ where
                     v: v.map(V::splat),
                 };
                 for s in (r0 - z_lo) / rpb..=(r1 - z_lo) / rpb {
-                    // The line's rows in reach of the head's cell take its terms where
-                    // near: the squared distance is (dx² + dy²) + dz², rounded at each
-                    // step, so at least dz² rounded (rounding is monotone), and a row with
-                    // dz² ≥ h² has no weight, exactly. Its lanes get dz² = +∞ (no weight
-                    // either: q = −∞), as do the rows out of reach. Whether a row is in
-                    // reach follows its offset from the head's row alone, the same for
-                    // every head of that row, so the branch on it is predicted; whether it
-                    // is near follows the head's z, and is selected without a branch.
+                    // Each line holds a row in reach. Its rows in reach take the head's
+                    // terms where near: the squared distance is (dx² + dy²) + dz², rounded
+                    // at each step, so at least dz² rounded (rounding is monotone), and a
+                    // row with dz² ≥ h² has no weight, exactly. Its lanes get dz² = +∞ (no
+                    // weight either: q = −∞), as do a row out of reach. Whether a row is
+                    // near follows the head's z, and is selected without a branch.
                     let row = |r: usize| {
                         let z = z_lo + s * rpb + r;
-                        let reached = (r0..=r1).contains(&z) && self.reach[z.abs_diff(cz)] > 0;
                         let dz = c3[2] - spz[z - z_lo];
                         let d = dz * dz;
                         // (NaN is not near.)
-                        (reached, if reached && d < hh { d } else { f32::INFINITY })
+                        if (r0..=r1).contains(&z) && d < hh {
+                            d
+                        } else {
+                            f32::INFINITY
+                        }
                     };
-                    let (n0, d0) = row(0);
-                    let (n1, d1) = if rpb > 1 {
-                        row(1)
-                    } else {
-                        (false, f32::INFINITY)
-                    };
-                    if !(n0 || n1) {
-                        continue;
-                    }
+                    let d0 = row(0);
+                    let d1 = if rpb > 1 { row(1) } else { f32::INFINITY };
                     // Built from the rows' values in registers (a vector load of lanes
                     // stored one by one would stall on the store forwarding).
                     let dz2 = V::from_fn(|l| if l < COLS { d0 } else { d1 });
